@@ -1,0 +1,326 @@
+"""The ground-motion record type, unit conversion and the reader error type.
+
+Units: accelerations in m/s², times in s.  Records arrive in other units
+(cm/s², g) and are converted once, on load (SPEC §5).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "STANDARD_GRAVITY",
+    "ORIENTATIONS",
+    "VALID_UNITS",
+    "MIN_DURATION",
+    "MAX_DT",
+    "RecordFormatError",
+    "GroundMotion",
+    "unit_factor",
+]
+
+#: Standard gravity, m/s² (exact by definition); converts records given in g.
+STANDARD_GRAVITY: float = 9.80665
+
+#: The two orientations of a record on the building (SPEC §5).
+#: ``"FP-x/FN-y"``: column 2 (fp) along x, column 1 (fn) along y.
+#: ``"FP-y/FN-x"``: column 1 (fn) along x, column 2 (fp) along y.
+ORIENTATIONS: tuple[str, str] = ("FP-x/FN-y", "FP-y/FN-x")
+
+#: Canonical unit names accepted by the readers (aliases are listed in
+#: :data:`_UNIT_ALIASES`).
+VALID_UNITS: tuple[str, str, str] = ("m/s2", "cm/s2", "g")
+
+#: Shortest record accepted, s.
+MIN_DURATION: float = 1.0
+
+#: Largest sampling interval accepted, s (a coarser "record" is not a record).
+MAX_DT: float = 1.0
+
+#: Largest number of samples :meth:`GroundMotion.components` will produce.
+_MAX_RESAMPLED = 50_000_000
+
+_UNIT_FACTORS = {"m/s2": 1.0, "cm/s2": 0.01, "g": STANDARD_GRAVITY}
+_UNIT_ALIASES = {
+    "m/s2": "m/s2", "m/s^2": "m/s2", "m/s²": "m/s2", "m/s/s": "m/s2",
+    "m/sec2": "m/s2", "m/sec^2": "m/s2", "m/sec/sec": "m/s2",
+    "cm/s2": "cm/s2", "cm/s^2": "cm/s2", "cm/s²": "cm/s2", "cm/s/s": "cm/s2",
+    "cm/sec2": "cm/s2", "cm/sec^2": "cm/s2", "cm/sec/sec": "cm/s2",
+    "gal": "cm/s2", "g": "g",
+}
+
+
+def unit_factor(units: str) -> float:
+    """Return the factor converting ``units`` to m/s².
+
+    Accepts ``"m/s2"``, ``"cm/s2"`` and ``"g"`` plus common spellings
+    (``"cm/s^2"``, ``"cm/sec/sec"``, ``"gal"``, ...), case-insensitively.
+
+    Raises:
+        ValueError: for unknown units, listing the valid ones.
+    """
+    key = str(units).strip().lower().replace(" ", "")
+    canonical = _UNIT_ALIASES.get(key)
+    if canonical is None:
+        raise ValueError(
+            f"unknown acceleration units {units!r}; valid units: "
+            f"{', '.join(VALID_UNITS)} (aliases: {', '.join(sorted(_UNIT_ALIASES))})"
+        )
+    return _UNIT_FACTORS[canonical]
+
+
+class RecordFormatError(ValueError):
+    """A record file is malformed.  The message names the file and the line.
+
+    Attributes:
+        path: the file (or ``None`` for in-memory data).
+        line: 1-based line number where the problem was found (or ``None``).
+        reason: the bare description, without file and line.
+    """
+
+    def __init__(self, reason: str, path: Any = None, line: int | None = None):
+        self.reason = reason
+        self.path = None if path is None else str(path)
+        self.line = line
+        where = []
+        if self.path is not None:
+            where.append(self.path)
+        if line is not None:
+            where.append(f"line {line}")
+        prefix = ": ".join(where)
+        super().__init__(f"{prefix}: {reason}" if prefix else reason)
+
+
+def _freeze(values: Any, what: str, record: str) -> np.ndarray:
+    """Return a read-only float64 1-D copy of ``values``."""
+    try:
+        arr = np.array(values, dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{record}: {what} is not numeric ({exc})") from None
+    if arr.ndim != 1:
+        raise ValueError(f"{record}: {what} must be 1-D, got shape {arr.shape}")
+    arr.flags.writeable = False
+    return arr
+
+
+def _check_positive_dt(dt: Any, what: str) -> float:
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a number, got {dt!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{what} must be finite and > 0, got {dt!r}")
+    if value > MAX_DT:
+        raise ValueError(f"{what} = {value} s exceeds the largest accepted {MAX_DT} s")
+    return value
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class GroundMotion:
+    """One two-component horizontal ground-motion record.
+
+    Attributes:
+        name: the record's name as the thesis writes it ("Newhall", "Sylmar",
+            "El Centro", "Rinaldi", "Kobe", "Ji-Ji", "Erzinkan"), or e.g.
+            "Northridge-01 / Sylmar - Olive View" for a FEMA P695 record.
+        dt: sampling interval of the stored samples, s.
+        fn: column 1, fault-normal component, m/s² (read-only float64).
+            For Ji-Ji and Erzinkan "fn" is column 1 (N-S) of the benchmark
+            file, as the benchmark does; for the FEMA far-field set it is
+            the set's component 1 (no FN/FP rotation there).
+        fp: column 2, fault-parallel component, m/s² (read-only float64).
+        station: recording station.
+        event: earthquake and year.
+        source: file path, or package name + record id.
+        stand_in: the record replaces a benchmark record by another station
+            (labelled ``name*``).
+        processing_differs: same station as the benchmark record, but the
+            data are processed differently from the benchmark's file
+            (labelled ``name†``).
+        footnote: text for tables and plots, e.g. "Kobe* = stand-in: ...".
+        component_names: what the two columns are, e.g. ("FN", "FP") or
+            ("NORTHR/RRS_032", "NORTHR/RRS_122").
+        metadata: extra information (record sequence number, units of the
+            source, padding, ...).  Treat as read-only.
+
+    Equality is identity (the arrays make value equality ambiguous).
+    """
+
+    name: str
+    dt: float
+    fn: np.ndarray = field(repr=False)
+    fp: np.ndarray = field(repr=False)
+    station: str = ""
+    event: str = ""
+    source: str = ""
+    stand_in: bool = False
+    processing_differs: bool = False
+    footnote: str = ""
+    component_names: tuple[str, str] = ("FN", "FP")
+    metadata: dict[str, Any] = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        record = f"record {self.name!r} (source: {self.source or 'unknown'})"
+        try:
+            dt = _check_positive_dt(self.dt, "dt")
+        except ValueError as exc:
+            raise ValueError(f"{record}: {exc}") from None
+        fn = _freeze(self.fn, "fn", record)
+        fp = _freeze(self.fp, "fp", record)
+        if fn.shape != fp.shape:
+            raise ValueError(
+                f"{record}: fn and fp must have the same length, got {fn.size} and {fp.size}"
+            )
+        if fn.size < 2:
+            raise ValueError(f"{record}: needs at least 2 samples, got {fn.size}")
+        for what, arr in (("fn", fn), ("fp", fp)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise ValueError(
+                    f"{record}: {what} has {bad.size} non-finite sample(s), "
+                    f"first at index {bad[0]} (t = {bad[0] * dt:g} s)"
+                )
+        if fn.size * dt < MIN_DURATION:
+            raise ValueError(
+                f"{record}: too short: {fn.size} samples x {dt:g} s = "
+                f"{fn.size * dt:g} s < {MIN_DURATION:g} s"
+            )
+        names = tuple(str(c) for c in self.component_names)
+        if len(names) != 2:
+            raise ValueError(f"{record}: component_names must have 2 entries, got {names!r}")
+        set_ = object.__setattr__
+        set_(self, "dt", dt)
+        set_(self, "fn", fn)
+        set_(self, "fp", fp)
+        set_(self, "component_names", names)
+        set_(self, "metadata", dict(self.metadata))
+        for attr in ("name", "station", "event", "source", "footnote"):
+            set_(self, attr, str(getattr(self, attr)))
+        set_(self, "stand_in", bool(self.stand_in))
+        set_(self, "processing_differs", bool(self.processing_differs))
+
+    # -- pickling: keep arrays read-only, drop the cache ---------------------
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_cache"] = {}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        for key in ("fn", "fp"):
+            arr = np.array(self.__dict__[key], dtype=np.float64)
+            arr.flags.writeable = False
+            self.__dict__[key] = arr
+        self.__dict__["_cache"] = {}
+
+    def __repr__(self) -> str:
+        return (
+            f"GroundMotion(label={self.label!r}, event={self.event!r}, "
+            f"station={self.station!r}, dt={self.dt:g}, n={self.n_samples}, "
+            f"duration={self.duration:g} s, pga={self.peak_acceleration:.3f} m/s2, "
+            f"source={self.source!r})"
+        )
+
+    # -- derived quantities ---------------------------------------------------
+    @property
+    def label(self) -> str:
+        """Display label: name + "*" for a stand-in, + "†" if processing differs."""
+        return self.name + ("*" if self.stand_in else "") + ("†" if self.processing_differs else "")
+
+    @property
+    def n_samples(self) -> int:
+        """Number of stored samples per component."""
+        return int(self.fn.size)
+
+    @property
+    def duration(self) -> float:
+        """Record length ``n_samples * dt``, s (the PEER NPTS·DT convention;
+        the last sample sits at ``duration - dt``)."""
+        return self.n_samples * self.dt
+
+    @property
+    def peak_acceleration(self) -> float:
+        """Largest |a| over both components, m/s²."""
+        return float(max(np.max(np.abs(self.fn)), np.max(np.abs(self.fp))))
+
+    def time_grid(self, dt: float = 0.005) -> np.ndarray:
+        """Times, s, of the samples :meth:`components` returns for ``dt``."""
+        dt = _check_positive_dt(dt, "dt")
+        return np.arange(self._n_out(dt)) * dt
+
+    def _n_out(self, dt: float) -> int:
+        ratio = dt / self.dt
+        n = int(math.floor((self.n_samples - 1) / ratio + 1e-9)) + 1
+        if n > _MAX_RESAMPLED:
+            raise ValueError(
+                f"record {self.name!r}: resampling to dt = {dt:g} s gives {n} samples "
+                f"(more than {_MAX_RESAMPLED})"
+            )
+        return n
+
+    def _resampled(self, dt: float) -> np.ndarray:
+        """(N, 2) read-only array [fn, fp] on the grid 0, dt, 2dt, ... <= last time."""
+        key = ("resampled", dt)
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        if dt == self.dt:
+            out = np.column_stack((self.fn, self.fp))
+        else:
+            # Interpolate in index space: exact at common instants whenever
+            # dt / self.dt is exactly representable (0.5, 0.25, 2, ...).
+            x = np.arange(self._n_out(dt), dtype=np.float64) * (dt / self.dt)
+            np.minimum(x, self.n_samples - 1, out=x)
+            xp = np.arange(self.n_samples, dtype=np.float64)
+            out = np.column_stack((np.interp(x, xp, self.fn), np.interp(x, xp, self.fp)))
+        out.flags.writeable = False
+        self._cache[key] = out
+        return out
+
+    def components(self, orientation: str, intensity: float = 1.0, dt: float = 0.005) -> np.ndarray:
+        """Ground acceleration along the building axes.
+
+        Args:
+            orientation: one of :data:`ORIENTATIONS`.  ``"FP-x/FN-y"``:
+                x = fp (column 2), y = fn (column 1); ``"FP-y/FN-x"``:
+                x = fn, y = fp.
+            intensity: factor multiplying the record (finite, > 0).
+            dt: output sampling interval, s; the record is resampled
+                linearly onto 0, dt, 2·dt, ... up to its last sample time.
+
+        Returns:
+            Read-only array of shape (N, 2), columns (a_gx, a_gy) in m/s².
+            Arrays for the same (orientation, dt) at intensity 1 are cached
+            and shared.
+
+        Raises:
+            ValueError: unknown orientation, invalid intensity or dt.
+        """
+        if orientation not in ORIENTATIONS:
+            raise ValueError(
+                f"unknown orientation {orientation!r}; valid orientations: {', '.join(ORIENTATIONS)}"
+            )
+        try:
+            factor = float(intensity)
+        except (TypeError, ValueError):
+            raise ValueError(f"intensity must be a number, got {intensity!r}") from None
+        if not math.isfinite(factor) or factor <= 0.0:
+            raise ValueError(f"intensity must be finite and > 0, got {intensity!r}")
+        dt = _check_positive_dt(dt, "dt")
+        key = (orientation, dt)
+        oriented = self._cache.get(key)
+        if oriented is None:
+            base = self._resampled(dt)
+            cols = (1, 0) if orientation == "FP-x/FN-y" else (0, 1)
+            oriented = np.ascontiguousarray(base[:, cols])
+            oriented.flags.writeable = False
+            self._cache[key] = oriented
+        if factor == 1.0:
+            return oriented
+        scaled = oriented * factor
+        scaled.flags.writeable = False
+        return scaled

@@ -1,0 +1,132 @@
+"""What the controller measures, and how it is scaled (SPEC §7).
+
+The observation is a flat float32 vector built from named fields, each divided by a
+documented scale so values are of order 1. Default fields (the thesis's measurements):
+
+==============  ====  ===========================  ==============================
+field           size  physical unit               scale
+==============  ====  ===========================  ==============================
+``base_disp``   3     m, m, rad                    0.5 m, 0.5 m, 0.01 rad
+``base_vel``    3     m/s, m/s, rad/s              1 m/s, 1 m/s, 0.02 rad/s
+``force``       16    kN (device force on base)    1000 kN
+==============  ====  ===========================  ==============================
+
+Optional fields: ``ground_acc`` (2, m/s², scale 9.80665), ``stroke`` (16, m, 0.5),
+``stroke_vel`` (16, m/s, 1), ``floor_acc`` (16, m/s², 9.80665), ``voltage`` (16, -, 1).
+Device order everywhere: x-devices 1–8, then y-devices 1–8. ``force`` is the force
+each device applies to the base along its axis (= −r, r the resisting force).
+
+Sensor noise: additive Gaussian, RMS = ``noise`` × the channel's scale (the scale is
+the order of that channel's signal), drawn from the caller's RNG. Measurement delay:
+an integer number of control steps (the controller sees y(t − delay·dt)).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .responses import OUTPUTS
+
+G = 9.80665
+FIELD_SCALES: dict[str, np.ndarray] = {
+    "base_disp": np.array([0.5, 0.5, 0.01]),
+    "base_vel": np.array([1.0, 1.0, 0.02]),
+    "force": np.full(16, 1000.0),
+    "ground_acc": np.full(2, G),
+    "stroke": np.full(16, 0.5),
+    "stroke_vel": np.full(16, 1.0),
+    "floor_acc": np.full(16, G),
+    "voltage": np.ones(16),
+}
+DEFAULT_FIELDS = ("base_disp", "base_vel", "force")
+#: observation bound in scaled units (values are clipped to ±OBS_BOUND)
+OBS_BOUND = 100.0
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Which fields the observation holds, in order, and where."""
+
+    fields: tuple[str, ...] = DEFAULT_FIELDS
+
+    def __post_init__(self) -> None:
+        unknown = [f for f in self.fields if f not in FIELD_SCALES]
+        if unknown:
+            raise ValueError(f"unknown observation field(s) {unknown}; valid: {sorted(FIELD_SCALES)}")
+        if len(set(self.fields)) != len(self.fields):
+            raise ValueError(f"observation fields repeat: {self.fields}")
+
+    @property
+    def slices(self) -> dict[str, slice]:
+        out, o = {}, 0
+        for f in self.fields:
+            n = len(FIELD_SCALES[f])
+            out[f] = slice(o, o + n)
+            o += n
+        return out
+
+    @property
+    def size(self) -> int:
+        return sum(len(FIELD_SCALES[f]) for f in self.fields)
+
+    @property
+    def scale(self) -> np.ndarray:
+        return np.concatenate([FIELD_SCALES[f] for f in self.fields])
+
+    def physical(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Unscale an observation (…, size) into physical fields (…, n)."""
+        obs = np.asarray(obs, dtype=float)
+        return {f: obs[..., s] * FIELD_SCALES[f] for f, s in self.slices.items()}
+
+    def raw(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray) -> np.ndarray:
+        """Physical measurement vector(s) from response sample(s) y (…, N_OUTPUTS)."""
+        parts = []
+        for f in self.fields:
+            if f == "base_disp":
+                parts.append(y[..., OUTPUTS["base"]][..., :3])
+            elif f == "base_vel":
+                parts.append(y[..., OUTPUTS["base"]][..., 3:])
+            elif f == "floor_acc":
+                parts.append(y[..., OUTPUTS["acc"]])
+            elif f == "ground_acc":
+                parts.append(np.asarray(ground, dtype=float))
+            elif f == "voltage":
+                parts.append(np.asarray(voltage, dtype=float))
+            else:
+                parts.append(y[..., OUTPUTS[f]])
+        return np.concatenate(parts, axis=-1)
+
+
+class Sensors:
+    """Turns response samples into observations: scaling, noise, delay (SPEC §7)."""
+
+    def __init__(self, layout: ObservationLayout | None = None, noise: float = 0.0,
+                 delay_steps: int = 0) -> None:
+        self.layout = layout or ObservationLayout()
+        if not (np.isfinite(noise) and noise >= 0):
+            raise ValueError(f"sensor noise (RMS noise-to-signal) must be ≥ 0, got {noise}")
+        if int(delay_steps) != delay_steps or delay_steps < 0:
+            raise ValueError(f"measurement delay must be a whole number of steps ≥ 0, got {delay_steps}")
+        self.noise = float(noise)
+        self.delay_steps = int(delay_steps)
+        self._inv_scale = 1.0 / self.layout.scale
+        self._buffer: deque[np.ndarray] = deque(maxlen=self.delay_steps + 1)
+
+    def reset(self) -> None:
+        self._buffer.clear()
+
+    def measure(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray,
+                rng: np.random.Generator | None = None) -> np.ndarray:
+        """Scaled observation (float32) of the current sample(s)."""
+        obs = self.layout.raw(y, ground, voltage) * self._inv_scale
+        if self.delay_steps:
+            self._buffer.append(obs)
+            obs = self._buffer[0]  # before the buffer fills, the earliest (rest) sample
+        if self.noise > 0.0:
+            if rng is None:
+                raise ValueError("sensor noise needs an RNG")
+            obs = obs + self.noise * rng.standard_normal(obs.shape)
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)

@@ -1,0 +1,173 @@
+"""Running the plant: a batched simulator and the episode runner (SPEC §1.4, §2).
+
+:class:`Simulator` holds L independent lanes (buildings) of one :class:`BuildingModel`
+and advances them one control step (dt = 0.005 s) at a time with the compiled kernel
+(:mod:`.kernel`). :func:`simulate` runs one record under a policy and returns a
+:class:`ResponseHistory`; :func:`uncontrolled_response` caches the no-device response.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Callable
+
+import numpy as np
+
+from .damper import W_STEP
+from .kernel import outputs_lanes, step_lanes
+from .model import N_DEVICES, N_STATE, BuildingModel
+from .observation import Sensors
+from .responses import N_OUTPUTS, ResponseHistory, output_maps
+
+#: control / observation period (s), SPEC §1.4
+DT = 0.005
+#: default integration sub-steps per control step (SPEC §1.4 and §9 convergence)
+N_SUB = 4
+
+
+class Simulator:
+    """L lanes of the plant, stepped together (physics only, no Gymnasium).
+
+    ``dt``: control period (s); ``n_sub``: integration sub-steps per control step;
+    ``w_step``: RK4 step bound of the damper's w-integration (ρ·|Δd|).
+    """
+
+    def __init__(self, model: BuildingModel, n_lanes: int = 1, dt: float = DT,
+                 n_sub: int = N_SUB, w_step: float = W_STEP) -> None:
+        if n_lanes < 1:
+            raise ValueError(f"n_lanes must be ≥ 1, got {n_lanes}")
+        if int(n_sub) != n_sub or n_sub < 1:
+            raise ValueError(f"n_sub must be a whole number ≥ 1, got {n_sub}")
+        self.model = model
+        self.dt = float(dt)
+        self.n_sub = int(n_sub)
+        self.w_step = float(w_step)
+        self.n_lanes = int(n_lanes)
+        h = self.dt / self.n_sub
+        Phi, Gg, Gf = _discretized(model, h)
+        self._Phi, self._Gg, self._Gf = Phi, Gg, Gf
+        self._P = np.ascontiguousarray(model.P)
+        self._p = np.ascontiguousarray(model.damper.values, dtype=float)
+        eta = model.damper.eta
+        self._decay = float(np.exp(-eta * h))
+        self._decay_half = float(np.exp(-eta * h / 2))
+        self._Cz, self._Dr = output_maps(model)
+        self.z = np.zeros((n_lanes, N_STATE))
+        self.w = np.zeros((n_lanes, N_DEVICES))
+        self.u = np.zeros((n_lanes, N_DEVICES))
+        self.r = np.zeros((n_lanes, N_DEVICES))
+        self._y = np.zeros((n_lanes, N_OUTPUTS))
+        self._all = np.ones(n_lanes, dtype=np.bool_)
+
+    def reset(self, lanes: np.ndarray | None = None) -> None:
+        """Put lanes (all by default) at rest: zero state, w = 0, zero voltage."""
+        sel = slice(None) if lanes is None else lanes
+        for a in (self.z, self.w, self.u, self.r):
+            a[sel] = 0.0
+
+    def step(self, commands: np.ndarray, ag0: np.ndarray, ag1: np.ndarray,
+             active: np.ndarray | None = None) -> None:
+        """Advance one control step with commands (L,16) ∈ [0,1] held, ground (L,2) at ends."""
+        step_lanes(self.z, self.w, self.u, self.r, commands, ag0, ag1,
+                   self._all if active is None else active, self._Phi, self._Gg, self._Gf,
+                   self._P, self._p, self._decay, self._decay_half, self.n_sub,
+                   self.model.with_devices, self.w_step)
+
+    def outputs(self) -> np.ndarray:
+        """Current response samples (L, N_OUTPUTS); a view overwritten by the next call."""
+        outputs_lanes(self.z, self.r, self._Cz, self._Dr, self._y)
+        return self._y
+
+    def check_finite(self) -> None:
+        """Raise a diagnostic if any lane's state went non-finite."""
+        bad = ~np.isfinite(self.z).all(axis=1) | ~np.isfinite(self.r).all(axis=1)
+        if bad.any():
+            raise FloatingPointError(
+                f"non-finite plant state in lane(s) {np.flatnonzero(bad).tolist()}: "
+                "check the record and the damper parameters")
+
+
+_DISCRETE_CACHE: OrderedDict = OrderedDict()
+
+
+def _discretized(model: BuildingModel, h: float):
+    key = (model.key, round(h, 12))
+    if key not in _DISCRETE_CACHE:
+        mats = tuple(np.ascontiguousarray(m) for m in model.discretize(h))
+        _DISCRETE_CACHE[key] = mats
+        if len(_DISCRETE_CACHE) > 16:
+            _DISCRETE_CACHE.popitem(last=False)
+    return _DISCRETE_CACHE[key]
+
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def simulate(model: BuildingModel, ground: np.ndarray, policy: Policy | None = None, *,
+             sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
+             w_step: float = W_STEP, label: str = "") -> ResponseHistory:
+    """Run one record (ground (N,2), m/s², sampled at dt) under ``policy``.
+
+    ``policy(observation) -> 16 commands`` is called at every t_k with the observation
+    of the sample at t_k (see :mod:`.observation`); its commands are clipped to [0,1]
+    and held until t_{k+1}. ``policy=None`` (or a model without devices) applies zero.
+    """
+    ground = np.ascontiguousarray(ground, dtype=float)
+    if ground.ndim != 2 or ground.shape[1] != 2 or ground.shape[0] < 2:
+        raise ValueError(f"ground must have shape (N ≥ 2, 2), got {ground.shape}")
+    if not np.all(np.isfinite(ground)):
+        raise ValueError("ground acceleration has non-finite samples")
+    sim = Simulator(model, 1, dt, n_sub, w_step)
+    sensors = sensors or Sensors()
+    sensors.reset()
+    n = ground.shape[0]
+    y = np.zeros((n, N_OUTPUTS))
+    volt = np.zeros((n, N_DEVICES))
+    cmd_hist = np.zeros((n, N_DEVICES))
+    cmd = np.zeros((1, N_DEVICES))
+    controlled = model.with_devices and policy is not None
+    for k in range(n - 1):
+        yk = sim.outputs()
+        y[k] = yk[0]
+        volt[k] = sim.u[0]
+        if controlled:
+            obs = sensors.measure(yk[0], ground[k], sim.u[0])
+            c = np.asarray(policy(obs), dtype=float).reshape(N_DEVICES)
+            if not np.all(np.isfinite(c)):
+                raise ValueError(f"policy returned non-finite commands at step {k}: {c}")
+            np.clip(c, 0.0, 1.0, out=cmd[0])
+        cmd_hist[k] = cmd[0]
+        sim.step(cmd, ground[k:k + 1], ground[k + 1:k + 2])
+    y[n - 1] = sim.outputs()[0]
+    volt[n - 1] = sim.u[0]
+    cmd_hist[n - 1] = cmd[0]
+    sim.check_finite()
+    return ResponseHistory(y=y, ground=ground, dt=dt, voltage=volt, command=cmd_hist,
+                           with_devices=model.with_devices, label=label)
+
+
+_UNCONTROLLED_CACHE: OrderedDict = OrderedDict()
+
+
+def uncontrolled_response(model: BuildingModel, ground: np.ndarray, *, dt: float = DT,
+                          n_sub: int = N_SUB, cache_key: object = None) -> ResponseHistory:
+    """The no-device response to ``ground``, simulated once and cached (LRU, 64 entries).
+
+    ``cache_key`` identifies the excitation (e.g. record, orientation, intensity); by
+    default the ground array's bytes are hashed.
+    """
+    unc = model.uncontrolled() if model.with_devices else model
+    if cache_key is None:
+        import hashlib
+
+        cache_key = hashlib.sha1(np.ascontiguousarray(ground, dtype=float).tobytes()).hexdigest()
+    key = (unc.key, cache_key, dt, n_sub)
+    hit = _UNCONTROLLED_CACHE.get(key)
+    if hit is None:
+        hit = simulate(unc, ground, None, dt=dt, n_sub=n_sub, label="uncontrolled")
+        _UNCONTROLLED_CACHE[key] = hit
+        if len(_UNCONTROLLED_CACHE) > 64:
+            _UNCONTROLLED_CACHE.popitem(last=False)
+    else:
+        _UNCONTROLLED_CACHE.move_to_end(key)
+    return hit
