@@ -138,8 +138,8 @@ def _dw_dd(w, s, rho, sig, n):
 @njit(cache=True)
 def advance_w(w, dd, v, p, w_step):
     """Integrate w over a stroke ``dd`` (m) at voltage ``v``; RK4 with ρ|Δd|/steps ≤ w_step."""
-    if dd == 0.0:
-        return w
+    if dd == 0.0 or (w >= 1.0 and dd > 0.0) or (w <= -1.0 and dd < 0.0):
+        return w  # no stroke, or saturated in the stroke direction: dw/dd = 0 exactly
     rho = _rho(v, p)
     sig = _sigma(v, p)
     n = _n(v, p)

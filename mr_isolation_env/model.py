@@ -211,3 +211,42 @@ def _discretize(cont, h: float):
     aug[:n, n + mg:] = Bf
     E = expm(aug * h)
     return E[:n, :n].copy(), E[:n, n:n + mg].copy(), E[:n, n + mg:].copy()
+
+
+@dataclass(frozen=True)
+class ControlModel:
+    """What the env hands to model-based policies (``env.unwrapped.model``).
+
+    ``A, B_ground, B_force``: continuous state space ż = A z + B_ground a_g + B_force F_dev
+    (54 states, SPEC §1.4; F_dev = −Pᵀ r); ``C_base``: base centre-of-mass displacement and
+    velocity from z (6×54); ``outputs``: the criteria's linear maps (see
+    :attr:`BuildingModel.output_matrices`); ``P``: device stroke map (16×3);
+    ``device_xy``: device locations (m); ``storey_heights`` (m); ``dt``: control period (s);
+    ``damper``: Bouc–Wen parameters; ``building``: the full :class:`BuildingModel`.
+    """
+
+    A: np.ndarray
+    B_ground: np.ndarray
+    B_force: np.ndarray
+    C_base: np.ndarray
+    outputs: dict
+    P: np.ndarray
+    device_xy: np.ndarray
+    storey_heights: np.ndarray
+    dt: float
+    damper: DamperParameters
+    building: BuildingModel
+
+    @property
+    def B_devices(self) -> np.ndarray:
+        """Input matrix of the 16 device *forces on the base* along their axes (54×16)."""
+        return self.B_force @ self.P.T
+
+    @classmethod
+    def from_building(cls, building: BuildingModel, dt: float) -> "ControlModel":
+        A, Bg, Bf = building.continuous
+        out = building.output_matrices
+        return cls(A=A, B_ground=Bg, B_force=Bf, C_base=out["base"], outputs=out,
+                   P=building.P, device_xy=np.asarray(building.device_xy),
+                   storey_heights=building.superstructure.storey_heights, dt=dt,
+                   damper=building.damper, building=building)

@@ -189,7 +189,8 @@ class GroundMotion:
                 f"{record}: too short: {fn.size} samples x {dt:g} s = "
                 f"{fn.size * dt:g} s < {MIN_DURATION:g} s"
             )
-        names = tuple(str(c) for c in self.component_names)
+        names = () if isinstance(self.component_names, str) else tuple(
+            str(c) for c in self.component_names)
         if len(names) != 2:
             raise ValueError(f"{record}: component_names must have 2 entries, got {names!r}")
         set_ = object.__setattr__
@@ -197,7 +198,7 @@ class GroundMotion:
         set_(self, "fn", fn)
         set_(self, "fp", fp)
         set_(self, "component_names", names)
-        set_(self, "metadata", dict(self.metadata))
+        set_(self, "metadata", dict(self.metadata or {}))
         for attr in ("name", "station", "event", "source", "footnote"):
             set_(self, attr, str(getattr(self, attr)))
         set_(self, "stand_in", bool(self.stand_in))
@@ -253,8 +254,7 @@ class GroundMotion:
         return np.arange(self._n_out(dt)) * dt
 
     def _n_out(self, dt: float) -> int:
-        ratio = dt / self.dt
-        n = int(math.floor((self.n_samples - 1) / ratio + 1e-9)) + 1
+        n = int(math.floor((self.n_samples - 1) * self.dt / dt + 1e-9)) + 1
         if n > _MAX_RESAMPLED:
             raise ValueError(
                 f"record {self.name!r}: resampling to dt = {dt:g} s gives {n} samples "
@@ -271,15 +271,28 @@ class GroundMotion:
         if dt == self.dt:
             out = np.column_stack((self.fn, self.fp))
         else:
-            # Interpolate in index space: exact at common instants whenever
-            # dt / self.dt is exactly representable (0.5, 0.25, 2, ...).
-            x = np.arange(self._n_out(dt), dtype=np.float64) * (dt / self.dt)
+            # Interpolate in index space.  When one step is an integer
+            # multiple of the other, positions of common instants are exact
+            # integers, so those samples are kept exactly.
+            i = np.arange(self._n_out(dt), dtype=np.float64)
+            up, down = self.dt / dt, dt / self.dt
+            if abs(up - round(up)) < 1e-9 * up:
+                x = i / round(up)
+            elif abs(down - round(down)) < 1e-9 * down:
+                x = i * round(down)
+            else:
+                x = i * down
             np.minimum(x, self.n_samples - 1, out=x)
             xp = np.arange(self.n_samples, dtype=np.float64)
             out = np.column_stack((np.interp(x, xp, self.fn), np.interp(x, xp, self.fp)))
         out.flags.writeable = False
-        self._cache[key] = out
+        self._remember(key, out)
         return out
+
+    def _remember(self, key: tuple, value: np.ndarray) -> None:
+        if len(self._cache) >= 64:  # many distinct dt values: start afresh
+            self._cache.clear()
+        self._cache[key] = value
 
     def components(self, orientation: str, intensity: float = 1.0, dt: float = 0.005) -> np.ndarray:
         """Ground acceleration along the building axes.
@@ -318,7 +331,7 @@ class GroundMotion:
             cols = (1, 0) if orientation == "FP-x/FN-y" else (0, 1)
             oriented = np.ascontiguousarray(base[:, cols])
             oriented.flags.writeable = False
-            self._cache[key] = oriented
+            self._remember(key, oriented)
         if factor == 1.0:
             return oriented
         scaled = oriented * factor

@@ -150,8 +150,9 @@ def _from_fema(name: str, record_set: str, event: str, station: str, entry: Benc
     set_name = "near-field" if record_set.startswith("nearfield") else "far-field"
     if stand_in:
         note = (f"{name}* = stand-in: {entry.event}, station {station} (RSN {rsn}, FEMA P695 "
-                f"{set_name} set, {how}: fn = {a}, fp = {b}, {_pga_g(base)}); the benchmark "
-                f"record is {entry.station}")
+                f"{set_name} set, {how}: fn = {a}, fp = {b}, {_pga_g(base)}); the benchmark's "
+                f"station is {entry.station} ({entry.component_names[0]} / "
+                f"{entry.component_names[1]})")
     else:
         note = (f"{name}† = same station, different processing: {entry.event}, {station} "
                 f"(RSN {rsn}, FEMA P695 {set_name} set, {how}: fn = {a}, fp = {b}, "

@@ -1,0 +1,237 @@
+"""``MRBaseIsolation-v0``: the Gymnasium environment (SPEC §7).
+
+The env orchestrates the Gymnasium-free parts: it owns the RNG and the episode,
+picks a record, asks the :class:`~.simulation.Simulator` to step, builds the
+observation with :class:`~.observation.Sensors` and the reward from the criteria's
+integrands (:func:`~.criteria.instantaneous_terms`), so reward and reported J cannot
+drift apart.
+
+Episode: one record (both horizontal components, one orientation) from t = 0 to its
+end, one step per 0.005 s; truncated at the record's end. Terminated only when the
+isolator displacement at a monitored point exceeds ``stroke_limit`` (m; default 3.0 m,
+far beyond any benchmark case — a guard for scaled records; ``None`` disables it).
+
+Action: Box(0, 1, (16,)) normalised command voltages (×10 V), x-devices 1–8 then
+y-devices 1–8; finite out-of-range values are clipped (the driver saturates).
+
+Reward: r_t = −Σ_j w_j q_j(t) with the nine integrands of :data:`~.criteria.TERM_NAMES`,
+normalised by the uncontrolled response of the same record (simulated once, cached).
+Default weights (:data:`DEFAULT_REWARD_WEIGHTS`): 1/7 on J1–J5, J7, J8 and 0 on J6, J9
+(J6 and J9 describe the devices, not the building).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .building import resolve_superstructure
+from .criteria import J_NAMES, TERM_NAMES, criteria, instantaneous_terms, response_peaks
+from .damper import DEFAULT_ETA, DamperParameters
+from .ground_motions import ORIENTATIONS, get_record, load_suite
+from .model import N_DEVICES, BuildingModel, ControlModel
+from .observation import OBS_BOUND, ObservationLayout, Sensors
+from .responses import N_OUTPUTS, OUTPUTS, ResponseHistory
+from .simulation import DT, N_SUB, Simulator, uncontrolled_response
+
+DEFAULT_REWARD_WEIGHTS = {"J1": 1 / 7, "J2": 1 / 7, "J3": 1 / 7, "J4": 1 / 7, "J5": 1 / 7,
+                          "J6": 0.0, "J7": 1 / 7, "J8": 1 / 7, "J9": 0.0}
+
+
+def default_config() -> dict[str, Any]:
+    """The env's configuration keys and defaults (override with ``gym.make(..., config=...)``).
+
+    ``suite``: training suite name; ``records``: names to draw from (None = all);
+    ``records_dir``: folder with the benchmark's files; ``orientations``: tuple drawn from;
+    ``intensity``: scale factor, a number or (low, high) drawn uniformly; ``structure``:
+    ``"embedded"``, ``"exact"`` or a path; ``bearing_stiffness`` (kN/m), ``bearing_damping``
+    (kN·s/m) per bearing; ``eta``: driver lag (1/s); ``n_sub``: sub-steps per 0.005 s;
+    ``observation``: field names (see :mod:`.observation`); ``sensor_noise``: RMS
+    noise-to-signal; ``measurement_delay``: steps; ``reward_weights``: dict J1..J9;
+    ``stroke_limit``: m or None.
+    """
+    return {
+        "suite": "benchmark", "records": None, "records_dir": None,
+        "orientations": ORIENTATIONS, "intensity": 1.0, "structure": "embedded",
+        "bearing_stiffness": None, "bearing_damping": None, "eta": DEFAULT_ETA,
+        "n_sub": N_SUB, "observation": ("base_disp", "base_vel", "force"),
+        "sensor_noise": 0.0, "measurement_delay": 0,
+        "reward_weights": dict(DEFAULT_REWARD_WEIGHTS), "stroke_limit": 3.0,
+    }
+
+
+class MRBaseIsolationEnv(gym.Env):
+    """Semi-active control of the smart base-isolated benchmark building with 16 MR dampers."""
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+
+    def __init__(self, config: dict[str, Any] | None = None, render_mode: str | None = None,
+                 **overrides: Any) -> None:
+        self.config = default_config()
+        self.configure(config or {})
+        self.configure(overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        cfg = self.config
+        sup = resolve_superstructure(cfg["structure"], cfg["records_dir"])
+        kwargs = {}
+        if cfg["bearing_stiffness"] is not None:
+            kwargs["bearing_stiffness"] = float(cfg["bearing_stiffness"])
+        if cfg["bearing_damping"] is not None:
+            kwargs["bearing_damping"] = float(cfg["bearing_damping"])
+        self.building = BuildingModel(superstructure=sup, damper=DamperParameters.thesis(cfg["eta"]),
+                                      **kwargs)
+        self.model = ControlModel.from_building(self.building, DT)
+        self.simulator = Simulator(self.building, 1, DT, cfg["n_sub"])
+        self.sensors = Sensors(ObservationLayout(tuple(cfg["observation"])), cfg["sensor_noise"],
+                               cfg["measurement_delay"])
+        self.observation_layout = self.sensors.layout
+        w = cfg["reward_weights"]
+        unknown = set(w) - set(J_NAMES)
+        if unknown:
+            raise ValueError(f"reward_weights: unknown keys {sorted(unknown)}; valid: {list(J_NAMES)}")
+        self._weights = np.array([float(w.get(j, 0.0)) for j in J_NAMES])
+        self.action_space = spaces.Box(0.0, 1.0, (N_DEVICES,), np.float32)
+        n = self.observation_layout.size
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
+        self._records = self._suite_records(cfg["suite"])
+        self._ground: np.ndarray | None = None
+        self._k = 0
+        self._fig = None
+
+    # -- configuration (highway-env style) ---------------------------------------
+    def configure(self, config: dict[str, Any]) -> None:
+        """Update configuration keys (unknown keys raise, listing the valid ones)."""
+        unknown = set(config) - set(self.config)
+        if unknown:
+            raise ValueError(f"unknown config key(s) {sorted(unknown)}; valid: {sorted(self.config)}")
+        self.config.update(copy.deepcopy(config))
+
+    def _suite_records(self, suite: str):
+        records = load_suite(suite, self.config["records_dir"])
+        names = self.config["records"]
+        if names is not None:
+            records = [get_record(n, suite, self.config["records_dir"]) for n in names]
+        return list(records)
+
+    # -- Gymnasium API ----------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"record", "orientation", "intensity", "suite"}
+        if unknown:
+            raise ValueError(f"reset options: unknown {sorted(unknown)}; valid: record, orientation, intensity, suite")
+        suite = options.get("suite", self.config["suite"])
+        if "record" in options:
+            rec = options["record"]
+            record = rec if hasattr(rec, "components") else get_record(rec, suite, self.config["records_dir"])
+        else:
+            pool = self._records if suite == self.config["suite"] else load_suite(suite, self.config["records_dir"])
+            record = pool[int(self.np_random.integers(len(pool)))]
+        orients = tuple(self.config["orientations"])
+        orientation = options.get("orientation") or orients[int(self.np_random.integers(len(orients)))]
+        intensity = options.get("intensity", self.config["intensity"])
+        if isinstance(intensity, (tuple, list)):
+            lo, hi = map(float, intensity)
+            intensity = float(self.np_random.uniform(lo, hi))
+        self.record, self.orientation, self.intensity = record, orientation, float(intensity)
+        ground = np.ascontiguousarray(record.components(orientation, self.intensity, DT))
+        self._ground = ground
+        unc = uncontrolled_response(self.building, ground, n_sub=self.config["n_sub"],
+                                    cache_key=(record.label, record.source, orientation, self.intensity))
+        self._unc = response_peaks(unc)
+        self._input_scale = self._unc.input_energy
+        n = ground.shape[0]
+        self._y = np.zeros((n, N_OUTPUTS))
+        self._volt = np.zeros((n, N_DEVICES))
+        self._cmd = np.zeros((n, N_DEVICES))
+        self._k = 0
+        self.simulator.reset()
+        self.sensors.reset()
+        y0 = self.simulator.outputs()[0]
+        self._y[0] = y0
+        obs = self.sensors.measure(y0, ground[0], self.simulator.u[0], self.np_random)
+        return obs, self._info(np.zeros(len(TERM_NAMES)))
+
+    def step(self, action):
+        if self._ground is None:
+            raise RuntimeError("call reset() before step()")
+        if self._k >= self._ground.shape[0] - 1:
+            raise RuntimeError("episode has ended (truncated at the record's end); call reset()")
+        a = np.asarray(action, dtype=float)
+        if a.shape != (N_DEVICES,):
+            raise ValueError(f"action must have shape ({N_DEVICES},), got {a.shape}")
+        finite = np.isfinite(a)
+        if not finite.all():
+            raise ValueError(f"action has non-finite values at indices {np.flatnonzero(~finite).tolist()}")
+        cmd = np.clip(a, 0.0, 1.0).reshape(1, N_DEVICES)
+        k = self._k
+        g = self._ground
+        self._cmd[k] = cmd[0]
+        self.simulator.step(cmd, g[k:k + 1], g[k + 1:k + 2])
+        self._k = k = k + 1
+        y = self.simulator.outputs()[0]
+        if not np.isfinite(y).all():
+            self.simulator.check_finite()
+            raise FloatingPointError(f"non-finite response at t = {k * DT:.3f} s on {self.record.label}")
+        self._y[k] = y
+        self._volt[k] = self.simulator.u[0]
+        terms = instantaneous_terms(y, self._unc, DT, self._input_scale)
+        reward = -float(self._weights @ terms)
+        obs = self.sensors.measure(y, g[k], self.simulator.u[0], self.np_random)
+        limit = self.config["stroke_limit"]
+        iso = y[OUTPUTS["iso"]]
+        terminated = bool(limit is not None and np.hypot(iso[:8], iso[8:]).max() > limit)
+        truncated = (k == g.shape[0] - 1) and not terminated
+        info = self._info(terms)
+        if terminated or truncated:
+            info["J"] = self.episode_criteria()
+            if terminated:
+                info["termination"] = f"isolator displacement beyond stroke_limit = {limit} m"
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def _info(self, terms: np.ndarray) -> dict[str, Any]:
+        return {"time": self._k * DT, "record": self.record.label, "orientation": self.orientation,
+                "intensity": self.intensity, "terms": dict(zip(TERM_NAMES, terms.tolist()))}
+
+    # -- results -------------------------------------------------------------
+    def history(self) -> ResponseHistory:
+        """The episode's response so far (samples 0..k)."""
+        n = self._k + 1
+        self._cmd[self._k] = self._cmd[max(self._k - 1, 0)]
+        return ResponseHistory(y=self._y[:n].copy(), ground=self._ground[:n].copy(), dt=DT,
+                               voltage=self._volt[:n].copy(), command=self._cmd[:n].copy(),
+                               with_devices=True, label=self.record.label)
+
+    def episode_criteria(self) -> dict[str, float]:
+        """J1–J9 of the episode so far against the uncontrolled response (SPEC §6)."""
+        return criteria(self.history(), self._unc)
+
+    # -- rendering -------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode")
+            return None
+        from .plots import render_plan_view
+
+        self._fig, frame = render_plan_view(self, self._fig)
+        if self.render_mode == "human":
+            import matplotlib.pyplot as plt
+
+            plt.pause(1e-3)
+            return None
+        return frame
+
+    def close(self) -> None:
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
