@@ -103,6 +103,69 @@ def _discretized(model: BuildingModel, h: float):
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
+def _check_ground(ground: np.ndarray, what: str = "ground") -> np.ndarray:
+    ground = np.ascontiguousarray(ground, dtype=float)
+    if ground.ndim != 2 or ground.shape[1] != 2 or ground.shape[0] < 2:
+        raise ValueError(f"{what} must have shape (N ≥ 2, 2), got {ground.shape}")
+    if not np.all(np.isfinite(ground)):
+        raise ValueError(f"{what} acceleration has non-finite samples")
+    return ground
+
+
+def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Policy | None = None,
+                   *, sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
+                   w_step: float = W_STEP, labels: list[str] | None = None) -> list[ResponseHistory]:
+    """Run several records at once, one lane each (records may differ in length).
+
+    ``policy(observations (L, n)) -> commands (L, 16)`` is called at every t_k with the
+    observations of all lanes (lanes past their record's end are frozen and their
+    commands ignored); commands are clipped to [0, 1] and held until t_{k+1}.
+    ``policy=None`` (or a model without devices) applies zero commands.
+    """
+    grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
+    L = len(grounds)
+    if L == 0:
+        raise ValueError("simulate_batch needs at least one record")
+    lengths = np.array([g.shape[0] for g in grounds])
+    n_max = int(lengths.max())
+    G = np.zeros((L, n_max, 2))
+    for i, g in enumerate(grounds):
+        G[i, : len(g)] = g
+    sim = Simulator(model, L, dt, n_sub, w_step)
+    sensors = sensors or Sensors()
+    sensors.reset()
+    y = np.zeros((L, n_max, N_OUTPUTS))
+    volt = np.zeros((L, n_max, N_DEVICES))
+    cmd_hist = np.zeros((L, n_max, N_DEVICES))
+    cmd = np.zeros((L, N_DEVICES))
+    controlled = model.with_devices and policy is not None
+    active = np.ones(L, dtype=np.bool_)
+    for k in range(n_max - 1):
+        yk = sim.outputs()
+        y[:, k] = yk
+        volt[:, k] = sim.u
+        if controlled:
+            obs = sensors.measure(yk, G[:, k], sim.u)
+            c = np.asarray(policy(obs), dtype=float).reshape(L, N_DEVICES)
+            if not np.all(np.isfinite(c[active])):
+                raise ValueError(f"policy returned non-finite commands at step {k}")
+            np.clip(c, 0.0, 1.0, out=cmd)
+        cmd_hist[:, k] = cmd
+        np.less(k + 1, lengths, out=active)
+        sim.step(cmd, G[:, k], G[:, k + 1], active)
+    y[:, n_max - 1] = sim.outputs()
+    volt[:, n_max - 1] = sim.u
+    sim.check_finite()
+    labels = labels or [""] * L
+    out = []
+    for i, n in enumerate(lengths):
+        cmd_hist[i, n - 1] = cmd_hist[i, max(n - 2, 0)]
+        out.append(ResponseHistory(y=y[i, :n], ground=grounds[i], dt=dt, voltage=volt[i, :n],
+                                   command=cmd_hist[i, :n], with_devices=model.with_devices,
+                                   label=labels[i]))
+    return out
+
+
 def simulate(model: BuildingModel, ground: np.ndarray, policy: Policy | None = None, *,
              sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
              w_step: float = W_STEP, label: str = "") -> ResponseHistory:
@@ -112,38 +175,12 @@ def simulate(model: BuildingModel, ground: np.ndarray, policy: Policy | None = N
     of the sample at t_k (see :mod:`.observation`); its commands are clipped to [0,1]
     and held until t_{k+1}. ``policy=None`` (or a model without devices) applies zero.
     """
-    ground = np.ascontiguousarray(ground, dtype=float)
-    if ground.ndim != 2 or ground.shape[1] != 2 or ground.shape[0] < 2:
-        raise ValueError(f"ground must have shape (N ≥ 2, 2), got {ground.shape}")
-    if not np.all(np.isfinite(ground)):
-        raise ValueError("ground acceleration has non-finite samples")
-    sim = Simulator(model, 1, dt, n_sub, w_step)
-    sensors = sensors or Sensors()
-    sensors.reset()
-    n = ground.shape[0]
-    y = np.zeros((n, N_OUTPUTS))
-    volt = np.zeros((n, N_DEVICES))
-    cmd_hist = np.zeros((n, N_DEVICES))
-    cmd = np.zeros((1, N_DEVICES))
-    controlled = model.with_devices and policy is not None
-    for k in range(n - 1):
-        yk = sim.outputs()
-        y[k] = yk[0]
-        volt[k] = sim.u[0]
-        if controlled:
-            obs = sensors.measure(yk[0], ground[k], sim.u[0])
-            c = np.asarray(policy(obs), dtype=float).reshape(N_DEVICES)
-            if not np.all(np.isfinite(c)):
-                raise ValueError(f"policy returned non-finite commands at step {k}: {c}")
-            np.clip(c, 0.0, 1.0, out=cmd[0])
-        cmd_hist[k] = cmd[0]
-        sim.step(cmd, ground[k:k + 1], ground[k + 1:k + 2])
-    y[n - 1] = sim.outputs()[0]
-    volt[n - 1] = sim.u[0]
-    cmd_hist[n - 1] = cmd[0]
-    sim.check_finite()
-    return ResponseHistory(y=y, ground=ground, dt=dt, voltage=volt, command=cmd_hist,
-                           with_devices=model.with_devices, label=label)
+    batch_policy = None
+    if policy is not None:
+        def batch_policy(obs: np.ndarray) -> np.ndarray:
+            return np.asarray(policy(obs[0]), dtype=float).reshape(1, N_DEVICES)
+    return simulate_batch(model, [ground], batch_policy, sensors=sensors, dt=dt, n_sub=n_sub,
+                          w_step=w_step, labels=[label])[0]
 
 
 _UNCONTROLLED_CACHE: OrderedDict = OrderedDict()

@@ -9,7 +9,7 @@ phase [0, T⁺] the normalised flow (A.2) reads, in the displacement domain,
 
 from which the appendix's closed-form steps follow (numbers as in Table 2.2):
 
-1. plastic branch (w̄ ≈ 1) regression F_n = κ_ẋ ẋ + κ_w            (eq. 2.14)
+1. plastic branch (w̄ ≈ ±1) regression F_n = κ_ẋ ẋ ± κ_w          (eq. 2.14)
 2. θ(x) = F_n − κ_ẋ ẋ on the loading phase                          (A.6 / 2.15)
 3. x_*: the zero of θ;  a = θ′(x_*) (= κ_w ρ)                        (A.7)
 4. n = log[(θ′(x_*2) − a)/(θ′(x_*1) − a)] / log[θ(x_*2)/θ(x_*1)]     (A.8)
@@ -20,7 +20,9 @@ from which the appendix's closed-form steps follow (numbers as in Table 2.2):
 (A.13) is implemented in the form that follows from (A.2) on the branch
 w̄ < 0 written above; the excerpt's typeset fraction is garbled.
 
-Derivatives θ′ are read off local cubic least-squares fits (``np.polyfit``)
+Step 1 uses the plastic parts of every steady half-cycle (loading and, by the
+loop's symmetry, unloading with −κ_w); the other steps use the last steady
+loading phase. Derivatives θ′ are read off local cubic least-squares fits (``np.polyfit``)
 over a window of ± ``window`` × (transition length) around each point, which
 is exact to O(h³) on clean data and tolerant of measurement noise.
 
@@ -39,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import not_constant, series_set
-from .excitation import last_loading_phase
+from .excitation import last_loading_phase, plastic_samples
 
 #: fraction of the stroke from X_min after which the loading branch counts as plastic
 PLASTIC_FRACTION = 0.3
@@ -156,13 +158,16 @@ def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = Desi
     if len(x) < 50:
         raise ValueError(f"loading phase has only {len(x)} samples; sample the T-wave more finely")
     x_min, x_max = float(x[0]), float(x[-1])
-    stroke = x_max - x_min
-    # step 1: plastic-branch regression (eq. 2.14)
-    plastic = (x - x_min) >= plastic_fraction * stroke
-    if plastic.sum() < 10 or np.ptp(xd[plastic]) <= 1e-9 * max(np.max(np.abs(xd)), 1e-300):
+    # step 1: plastic-branch regression (eq. 2.14) over all steady half-cycles:
+    # F_n = κ_ẋ ẋ + κ_w s, s = +1 loading / −1 unloading (w̄ = ±1 there)
+    plastic, s_dir = plastic_samples(x_all, plastic_fraction)
+    xd_all, fn_all = arr["velocity"], arr["f_n"]
+    if plastic.sum() < 10 or np.ptp(xd_all[plastic & (s_dir > 0)]) <= 1e-9 * np.max(np.abs(xd_all)):
         raise ValueError("the velocity does not vary on the plastic branch; κ_ẋ cannot be regressed "
                          "(use a T-wave with non-constant loading velocity)")
-    kxd, kw_reg = (float(c) for c in np.polyfit(xd[plastic], fn[plastic], 1))
+    design_matrix = np.column_stack([xd_all[plastic], s_dir[plastic]])
+    coef, *_ = np.linalg.lstsq(design_matrix, fn_all[plastic], rcond=None)
+    kxd, kw_reg = float(coef[0]), float(coef[1])
     if not kw_reg > 0:
         raise ValueError(f"plastic-branch intercept κ_w = {kw_reg:.4g} kN is not positive; the "
                          "response shows no hysteretic (dry-friction) force")

@@ -33,15 +33,15 @@ from ..damper import DEFAULT_ETA, driver_lag
 from ._checks import as_series, positive
 
 #: large sinusoid for κ_x (thesis §2.5): amplitude (m), frequency (Hz), cycles, dt (s)
-SINE_AMPLITUDE = 0.2
-SINE_FREQUENCY = 0.5
-SINE_CYCLES = 3
+SINE_AMPLITUDE = 0.5
+SINE_FREQUENCY = 0.25
+SINE_CYCLES = 5
 SINE_DT = 1e-3
 #: T-wave of appendix A: amplitude (m), period T (s), T⁺/T, cycles, dt (s)
 TWAVE_AMPLITUDE = 0.05
-TWAVE_PERIOD = 2.0
+TWAVE_PERIOD = 1.0
 TWAVE_LOADING_FRACTION = 0.5
-TWAVE_CYCLES = 3
+TWAVE_CYCLES = 6
 TWAVE_DT = 2e-4
 
 
@@ -230,12 +230,15 @@ def last_loading_phase(displacement: np.ndarray) -> slice:
                      "excite at least one full cycle")
 
 
-def plastic_samples(displacement: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+def plastic_samples(displacement: np.ndarray, fraction: float,
+                    velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Mask of the plastic-branch samples and their stroke direction s = ±1.
 
     A sample is plastic when it lies at least ``fraction``·(total range) beyond
-    the last reversal before it. Samples before the second reversal are treated
-    as the start-up transient and excluded.
+    the last reversal before it and, if ``velocity`` is given, moves in the
+    direction s (this rejects samples that noise assigns to the wrong side of
+    a reversal). Samples before the second reversal are treated as the
+    start-up transient and excluded.
     """
     x = as_series("displacement", displacement, min_len=3)
     rev = reversals(x, include_last=True)
@@ -245,8 +248,11 @@ def plastic_samples(displacement: np.ndarray, fraction: float) -> tuple[np.ndarr
     idx = np.arange(len(x))
     last = rev[np.clip(np.searchsorted(rev, idx, side="right") - 1, 0, None)]
     rel = x - x[last]
+    s = np.sign(rel)
     mask = (idx > rev[1]) & (np.abs(rel) >= fraction * float(np.ptp(x)))
-    return mask, np.sign(rel)
+    if velocity is not None:
+        mask &= np.sign(np.asarray(velocity, dtype=float)) == s
+    return mask, s
 
 
 def last_cycle(displacement: np.ndarray) -> slice:

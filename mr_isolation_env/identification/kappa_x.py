@@ -1,23 +1,24 @@
 """Step (a) of the extended identification: κ_x from a large sinusoid (thesis §2.5, fig. 2.10, 2.14–2.15).
 
 Under a sinusoid far beyond the yield stroke, the force–displacement loop of
-F_e = κ_x x + κ_ẋ ẋ + κ_w w (eq. 2.10) is inclined by κ_x: the average
-inclination — the least-squares slope of F over one steady cycle, in which
-the ẋ- and w ≈ sgn(ẋ)-terms average out against x — is the first estimate
-(thesis eq. before 2.12: κ_x = 82.8/0.4 = 207 kN/m).
+F_e = κ_x x + κ_ẋ ẋ + κ_w w (eq. 2.10) is inclined by κ_x. The first estimate
+is the loop's average inclination — the least-squares slope of F on x over the
+steady cycles, in which the ẋ- and w ≈ sgn(ẋ)-terms average out against x
+(the thesis reads κ_x = 82.8/0.4 = 207 kN/m off the loop's main diameter).
 
 It is checked on the plastic branch of the (F − κ̂_x x)–velocity plot (eq. 2.12):
-within one half-cycle every velocity occurs twice, once at the displacement
-side x < x_c and once at x > x_c (x_c the centre of the stroke). On the plastic
-branch w̄ = ±1, so the two curves differ only by (κ_x − κ̂_x)(x_H − x_L):
+within one half-cycle every velocity occurs twice, once on the side x < x_c
+and once on x > x_c (x_c the centre of the stroke). On the plastic branch
+w̄ = ±1, so the two curves differ only by (κ_x − κ̂_x)(x_H − x_L):
 
-* separation > 0 — under-estimation: the branches are apart (fig. 2.10 top);
-* separation ≈ 0 — good estimation: one single line (fig. 2.10 middle);
-* separation < 0 — over-estimation: the branches cross over (fig. 2.10 bottom).
+* separation > 0 — under-estimation: the branches lie apart (fig. 2.10 top);
+* separation ≈ 0 — good estimation: a single line (fig. 2.10 middle);
+* separation < 0 — over-estimation: the branches have crossed over (fig. 2.10 bottom).
 
-The separation is linear in κ̂_x, so κ̂_x ← κ̂_x + separation/(x_H − x_L) drives
-it to zero (one step is exact for noise-free data; a few are taken).
-Forces in kN, displacements in m, velocities in m/s.
+The final κ_x is the value that makes the plastic branches one straight line
+in the least-squares sense, i.e. the regression F = κ_x x + κ_ẋ ẋ + κ_w s
+(s = ±1 the stroke direction) over all plastic samples of the steady cycles;
+it zeroes the separation up to sampling/noise. Units: kN, m, s.
 """
 
 from __future__ import annotations
@@ -27,11 +28,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import not_constant, series_set
-from .excitation import last_cycle
+from .excitation import plastic_samples
 
 #: fraction of the stroke after each reversal excluded from the plastic branch
 PLASTIC_MARGIN = 0.2
-#: |relative separation| below which κ_x counts as a good estimate
+#: half-length of the main-diameter chord as a fraction of the half stroke (thesis: 0.2/0.5)
+CHORD_FRACTION = 0.4
+#: relative gap |κ̂_x/implied − 1| below which κ̂_x counts as a good estimate
 GOOD_TOLERANCE = 0.01
 
 
@@ -42,13 +45,15 @@ class Separation:
     ``separation`` (kN): mean F_n(x > x_c) − F_n(x < x_c) at matched velocity;
     ``relative``: separation / mean |F_n| on the plastic branch;
     ``lever`` (m): mean x_H − x_L at matched velocity;
-    ``diagnosis``: "under", "good" or "over".
+    ``implied_kappa_x`` (kN/m): κ̂_x + separation/lever, the value that closes the gap;
+    ``diagnosis``: "under", "good" or "over" (good: |κ̂_x/implied − 1| ≤ tol).
     """
 
     kappa_x: float
     separation: float
     relative: float
     lever: float
+    implied_kappa_x: float
     diagnosis: str
 
 
@@ -60,16 +65,18 @@ class KappaXEstimate:
     kappa_x: float
     initial_slope: float
     check: Separation
-    iterations: int
 
 
-def _cycle(x, xd, force):
+def _steady(x, xd, force, margin):
     arr = series_set(min_len=10, displacement=x, velocity=xd, force=force)
     x, xd, f = arr["displacement"], arr["velocity"], arr["force"]
     not_constant("displacement", x)
     not_constant("force", f)
-    sl = last_cycle(x)
-    return x[sl], xd[sl], f[sl]
+    mask, s = plastic_samples(x, margin, xd)
+    if mask.sum() < 50:
+        raise ValueError(f"only {int(mask.sum())} plastic-branch samples; use a longer or "
+                         "finer-sampled sinusoid")
+    return x, xd, f, mask, s
 
 
 def plastic_branch_separation(displacement, velocity, force, kappa_x: float, *,
@@ -77,24 +84,26 @@ def plastic_branch_separation(displacement, velocity, force, kappa_x: float, *,
                               tol: float = GOOD_TOLERANCE) -> Separation:
     """Signed separation of the plastic branches of F − κ̂_x·x versus ẋ (fig. 2.10).
 
-    Uses the last complete cycle of the data; samples within ``margin``·stroke
-    after a reversal (the elastic/transition part) are excluded. Velocities
+    Uses all steady cycles of the data; samples within ``margin``·stroke after
+    a reversal (the elastic/transition part) are excluded. Velocities
     are matched in ``n_bins`` bins of |ẋ|; the small mismatch of the mean
     velocity inside a bin is removed with the branch's overall ẋ-slope.
     """
-    x, xd, f = _cycle(displacement, velocity, force)
+    x, xd, f, plastic, s_dir = _steady(displacement, velocity, force, margin)
     fn = f - kappa_x * x
     x_lo, x_hi = float(np.min(x)), float(np.max(x))
-    stroke, xc = x_hi - x_lo, 0.5 * (x_lo + x_hi)
+    xc = 0.5 * (x_lo + x_hi)
     seps, levers, scales = [], [], []
     for s in (+1.0, -1.0):
-        dist = (x - x_lo) if s > 0 else (x_hi - x)
-        m = (s * xd > 0) & (dist >= margin * stroke)
+        m = plastic & (s_dir == s)
         if m.sum() < 4 * n_bins:
             raise ValueError("too few plastic-branch samples for the κ_x check; use a longer or "
                              "finer-sampled sinusoid")
         slope = np.polyfit(xd[m], fn[m], 1)[0]
         hi, lo = m & (x > xc), m & (x <= xc)
+        if hi.sum() == 0 or lo.sum() == 0:
+            raise ValueError("the plastic branch does not extend to both sides of the stroke "
+                             "centre; the sinusoid amplitude is too small for the κ_x check")
         sp_h, sp_l = np.abs(xd[hi]), np.abs(xd[lo])
         a, b = max(sp_h.min(), sp_l.min()), min(sp_h.max(), sp_l.max())
         if not b > a:
@@ -115,41 +124,54 @@ def plastic_branch_separation(displacement, velocity, force, kappa_x: float, *,
         levers.append(np.mean(lb))
         scales.append(np.mean(np.abs(fn[m])))
     sep, lever, scale = float(np.mean(seps)), float(np.mean(levers)), float(np.mean(scales))
-    rel = sep / scale
-    diag = "good" if abs(rel) <= tol else ("under" if rel > 0 else "over")
-    return Separation(float(kappa_x), sep, rel, lever, diag)
+    implied = float(kappa_x) + sep / lever
+    good = abs(implied - kappa_x) <= tol * max(abs(implied), 1e-300)
+    diag = "good" if good else ("under" if sep > 0 else "over")
+    return Separation(float(kappa_x), sep, sep / scale, lever, implied, diag)
 
 
-def average_inclination(displacement, velocity, force) -> float:
-    """Least-squares slope (kN/m) of force versus displacement over the last cycle."""
-    x, _, f = _cycle(displacement, velocity, force)
-    return float(np.polyfit(x, f, 1)[0])
+def average_inclination(displacement, velocity, force, *, margin: float = PLASTIC_MARGIN,
+                        chord: float = CHORD_FRACTION) -> float:
+    """Slope (kN/m) of the loop's main diameter (thesis §2.6.1: κ_x = 82.8/0.4).
+
+    On every steady plastic half-cycle the force is read (by interpolation) at
+    x_c ± chord·(half stroke) and the chord slope ΔF/Δx is averaged; under a
+    sinusoid both ends of a chord share one velocity, so the viscous and
+    hysteretic terms cancel.
+    """
+    x, xd, f, mask, s = _steady(displacement, velocity, force, margin)
+    xc, half = 0.5 * (np.max(x) + np.min(x)), 0.5 * np.ptp(x)
+    lo, hi = xc - chord * half, xc + chord * half
+    edges = np.flatnonzero(np.diff(mask.astype(np.int8)) != 0) + 1
+    slopes = []
+    for seg in np.split(np.arange(len(x)), edges):
+        if not mask[seg[0]] or len(seg) < 4:
+            continue
+        xs, fs = x[seg], f[seg]
+        if xs.min() > lo or xs.max() < hi:
+            continue
+        order = np.argsort(xs)
+        f_lo, f_hi = np.interp([lo, hi], xs[order], fs[order])
+        slopes.append((f_hi - f_lo) / (hi - lo))
+    if not slopes:
+        raise ValueError("no steady plastic half-cycle spans the main-diameter chord; the sinusoid "
+                         "amplitude is too small to reach the plastic branch")
+    return float(np.median(slopes))
 
 
 def estimate_kappa_x(displacement, velocity, force, *, margin: float = PLASTIC_MARGIN,
-                     tol: float = GOOD_TOLERANCE, max_iter: int = 6) -> KappaXEstimate:
+                     tol: float = GOOD_TOLERANCE) -> KappaXEstimate:
     """κ_x (kN/m) from a large-sinusoid test (thesis §2.5 steps 1–3).
 
-    Starts from the average inclination of the force–displacement loop and
-    corrects it until the plastic branches of (F − κ_x x)–ẋ coincide.
-    Raises ``ValueError`` for degenerate data (constant, too short, non-finite,
+    Average inclination first, then the plastic-branch line condition solved by
+    least squares, then the separation check at the result (``check``). Raises
+    ``ValueError`` for degenerate data (constant, too short, non-finite,
     mismatched lengths, or an amplitude that does not reach the plastic branch).
     """
-    k0 = average_inclination(displacement, velocity, force)
-    k = k0
+    k0 = average_inclination(displacement, velocity, force, margin=margin)
+    x, xd, f, m, s = _steady(displacement, velocity, force, margin)
+    design = np.column_stack([x[m], xd[m], s[m]])
+    coef, *_ = np.linalg.lstsq(design, f[m], rcond=None)
+    k = float(coef[0])
     chk = plastic_branch_separation(displacement, velocity, force, k, margin=margin, tol=tol)
-    it = 0
-    while it < max_iter and abs(chk.relative) > 1e-12:
-        if chk.lever <= 0:
-            raise ValueError("plastic-branch check failed: non-positive lever arm")
-        k_new = k + chk.separation / chk.lever
-        it += 1
-        converged = abs(k_new - k) <= 1e-12 * max(abs(k), 1.0)
-        k = k_new
-        chk = plastic_branch_separation(displacement, velocity, force, k, margin=margin, tol=tol)
-        if converged:
-            break
-    if chk.diagnosis != "good":
-        raise ValueError(f"κ_x did not converge: plastic branches still {chk.diagnosis}-estimated "
-                         f"(relative separation {chk.relative:.3g})")
-    return KappaXEstimate(float(k), k0, chk, it)
+    return KappaXEstimate(k, k0, chk)
