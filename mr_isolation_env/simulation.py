@@ -114,13 +114,15 @@ def _check_ground(ground: np.ndarray, what: str = "ground") -> np.ndarray:
 
 def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Policy | None = None,
                    *, sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
-                   w_step: float = W_STEP, labels: list[str] | None = None) -> list[ResponseHistory]:
+                   w_step: float = W_STEP, labels: list[str] | None = None,
+                   progress: Callable[[int], None] | None = None) -> list[ResponseHistory]:
     """Run several records at once, one lane each (records may differ in length).
 
     ``policy(observations (L, n)) -> commands (L, 16)`` is called at every t_k with the
     observations of all lanes (lanes past their record's end are frozen and their
     commands ignored); commands are clipped to [0, 1] and held until t_{k+1}.
-    ``policy=None`` (or a model without devices) applies zero commands.
+    ``policy=None`` (or a model without devices) applies zero commands. ``progress(n)``
+    is called every 500 steps with the number of steps just done.
     """
     grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
     L = len(grounds)
@@ -153,6 +155,10 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
         cmd_hist[:, k] = cmd
         np.less(k + 1, lengths, out=active)
         sim.step(cmd, G[:, k], G[:, k + 1], active)
+        if progress is not None and (k + 1) % 500 == 0:
+            progress(500)
+    if progress is not None:
+        progress((n_max - 1) % 500)
     y[:, n_max - 1] = sim.outputs()
     volt[:, n_max - 1] = sim.u
     sim.check_finite()

@@ -15,6 +15,12 @@ from which the appendix's closed-form steps follow (numbers as in Table 2.2):
 4. n = log[(θ′(x_*2) − a)/(θ′(x_*1) − a)] / log[θ(x_*2)/θ(x_*1)]     (A.8)
 5. b = (a − θ′(x_*2)) / θ(x_*2)ⁿ                                    (A.9)
 6. κ_w = (a/b)^{1/n},  ρ = a/κ_w,  w̄ = θ/κ_w                       (A.10–A.12)
+
+The plastic-branch regression of step 1 already gives κ_w (thesis Table 2.2
+step 2: κ_ẋ = 89.643, κ_w = 54.652 — the same value A.10 returns). For exact
+data the two agree to round-off; under measurement noise (A.10) inherits the
+noise of two numerical derivatives, so by default the regression value is
+carried into (A.11)–(A.12) and (A.10) is kept as the consistency check.
 7. σ = ½ [ (w̄′(x_*3)/ρ − 1) / (−w̄(x_*3))ⁿ + 1 ]   at x_*3 < x_*       (A.13)
 
 (A.13) is implemented in the form that follows from (A.2) on the branch
@@ -45,6 +51,8 @@ from .excitation import last_loading_phase, plastic_samples
 
 #: fraction of the stroke from X_min after which the loading branch counts as plastic
 PLASTIC_FRACTION = 0.3
+#: derivative-fit window suited to noisy data (see DesignPoints.window)
+NOISY_WINDOW = 0.3
 #: least ρ·(X_max − x_*) for which w̄ is saturated on the plastic branch (1 − w̄ ≲ e^{-10})
 MIN_REACH = 8.0
 
@@ -57,7 +65,9 @@ class DesignPoints:
     ``w3``: −w̄(x_*3) (0 < w3 < 1); ``x1, x2, x3`` (m): explicit points that
     override the relative ones (thesis: −0.0245, 0.0211, −0.024961 m);
     ``window``: half-width of the local derivative fits as a fraction of the
-    transition length (x where θ = +κ_w/2 minus x where θ = −κ_w/2).
+    transition length (x where θ = +κ_w/2 minus x where θ = −κ_w/2); 0.05 keeps
+    the bias from the |w|ⁿ kink at x_* below 3e-4 on clean data, ≈ 0.3 averages
+    measurement noise (:data:`NOISY_WINDOW`).
     """
 
     w1: float = 0.5
@@ -66,7 +76,7 @@ class DesignPoints:
     x1: float | None = None
     x2: float | None = None
     x3: float | None = None
-    window: float = 0.1
+    window: float = 0.05
     degree: int = 3
 
 
@@ -84,6 +94,7 @@ class AppendixAResult:
     n: float
     b: float
     kappa_w: float
+    kappa_w_a10: float
     rho: float
     sigma: float
     x_min: float
@@ -140,15 +151,19 @@ def _refine(x, y, x0, level, h, degree):
 
 
 def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = DesignPoints(),
-                     plastic_fraction: float = PLASTIC_FRACTION,
-                     min_reach: float = MIN_REACH) -> AppendixAResult:
+                     plastic_fraction: float = PLASTIC_FRACTION, min_reach: float = MIN_REACH,
+                     kappa_w_source: str = "regression") -> AppendixAResult:
     """Run the appendix-A steps on a steady T-wave response (last loading phase used).
 
     ``f_n`` is F − κ_x x for the extended model, or F itself for the original
-    two-term model. Raises ``ValueError`` naming the problem for degenerate data
+    two-term model. ``kappa_w_source``: "regression" (default) carries the
+    plastic-branch κ_w (eq. 2.14) into (A.11)–(A.12), "a10" the value of (A.10);
+    both are returned. Raises ``ValueError`` naming the problem for degenerate data
     (constant or non-finite signals, mismatched lengths, an amplitude too small to
     reach the plastic branch, or steps whose logarithms/roots do not exist).
     """
+    if kappa_w_source not in ("regression", "a10"):
+        raise ValueError(f"kappa_w_source must be 'regression' or 'a10', got {kappa_w_source!r}")
     arr = series_set(min_len=20, displacement=displacement, velocity=velocity, f_n=f_n)
     x_all = arr["displacement"]
     not_constant("displacement", x_all)
@@ -207,8 +222,9 @@ def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = Desi
     if not (np.isfinite(n) and n > 0 and b > 0):
         raise ValueError(f"(A.8)–(A.9) gave n = {n:.4g}, b = {b:.4g}; the loop is not a normalised "
                          "Bouc–Wen limit cycle")
-    kw = float((a / b) ** (1.0 / n))
-    rho = a / kw
+    kw_a10 = float((a / b) ** (1.0 / n))
+    kw = kw_reg if kappa_w_source == "regression" else kw_a10
+    rho = a / kw  # (A.11)
     w_bar = theta / kw  # (A.12)
     # step 7: σ at x_*3 < x_* (A.13)
     hw = h
@@ -224,8 +240,8 @@ def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = Desi
     if reach < min_reach:
         raise ValueError(f"amplitude too small: ρ·(X_max − x_*) = {reach:.3g} < {min_reach}; the "
                          "plastic branch w̄ ≈ 1 is not reached (increase the T-wave amplitude)")
-    if not all(np.isfinite(v) for v in (kw, rho, sigma)):
+    if not all(np.isfinite(v) for v in (kw, kw_a10, rho, sigma)):
         raise ValueError("appendix-A steps produced non-finite parameters")
     return AppendixAResult(kxd, kw_reg, float(x_star), float(a), float(x1), float(x2), float(x3),
-                           n, float(b), kw, float(rho), float(sigma), x_min, x_max, float(reach),
+                           n, float(b), kw, kw_a10, float(rho), float(sigma), x_min, x_max, float(reach),
                            x, xd, fn, theta)

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import signal
 
 from ..damper import DEFAULT_ETA, driver_lag
@@ -133,6 +134,19 @@ def add_measurement_noise(values: np.ndarray, level: float, rng: np.random.Gener
     return values + rng.normal(0.0, level * rms, values.shape)
 
 
+def lowpass(values: np.ndarray, dt: float, cutoff: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth low-pass (``cutoff`` in Hz) with padding over ≈ 3 filter time
+    constants, so the ends carry no start-up transient. For pre-filtering measured
+    displacement/velocity before the derivative steps of appendix A."""
+    values = as_series("signal", values, min_len=3)
+    dt, cutoff = positive("dt", dt), positive("cutoff", cutoff)
+    if cutoff >= 0.5 / dt:
+        raise ValueError(f"cutoff {cutoff} Hz must be below the Nyquist frequency {0.5 / dt} Hz")
+    sos = signal.butter(order, cutoff, fs=1.0 / dt, output="sos")
+    pad = min(len(values) - 1, int(np.ceil(3.0 / (cutoff * dt))))
+    return signal.sosfiltfilt(sos, values, padlen=pad)
+
+
 def synthetic_history(duration: float = 30.0, dt: float = 0.005, stroke: float = 0.3,
                       band: tuple[float, float] = (0.1, 1.5), seed: int = 0,
                       eta: float = DEFAULT_ETA, hold: tuple[float, float] = (0.05, 0.6)) -> History:
@@ -189,34 +203,47 @@ def reversals(displacement: np.ndarray, threshold: float | None = None, *,
     if span == 0:
         raise ValueError("displacement is constant; no reversals")
     thr = 0.5 * span if threshold is None else float(threshold)
-    out: list[int] = []
+    return _zigzag(np.ascontiguousarray(x), float(thr), bool(include_last))
+
+
+@njit(cache=True)
+def _zigzag(x, thr, include_last):
+    out = np.empty(len(x), dtype=np.int64)
+    m = 0
     i_min = i_max = i_ext = 0
     direction = 0  # +1: rising, tracking a maximum; −1: falling, tracking a minimum
     for i in range(1, len(x)):
         if direction == 0:
-            i_min = i if x[i] < x[i_min] else i_min
-            i_max = i if x[i] > x[i_max] else i_max
+            if x[i] < x[i_min]:
+                i_min = i
+            if x[i] > x[i_max]:
+                i_max = i
             if x[i] - x[i_min] >= thr:
-                out.append(i_min)
-                direction, i_ext = +1, i
+                out[m] = i_min
+                m += 1
+                direction, i_ext = 1, i
             elif x[i_max] - x[i] >= thr:
-                out.append(i_max)
+                out[m] = i_max
+                m += 1
                 direction, i_ext = -1, i
         elif direction > 0:
             if x[i] > x[i_ext]:
                 i_ext = i
             elif x[i_ext] - x[i] >= thr:
-                out.append(i_ext)
+                out[m] = i_ext
+                m += 1
                 direction, i_ext = -1, i
         else:
             if x[i] < x[i_ext]:
                 i_ext = i
             elif x[i] - x[i_ext] >= thr:
-                out.append(i_ext)
-                direction, i_ext = +1, i
-    if include_last and direction != 0 and (not out or out[-1] != i_ext):
-        out.append(i_ext)
-    return np.asarray(out, dtype=int)
+                out[m] = i_ext
+                m += 1
+                direction, i_ext = 1, i
+    if include_last and direction != 0 and (m == 0 or out[m - 1] != i_ext):
+        out[m] = i_ext
+        m += 1
+    return out[:m].copy()
 
 
 def last_loading_phase(displacement: np.ndarray) -> slice:

@@ -1,0 +1,39 @@
+"""Passive policies: constant command (SPEC §4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class _Constant:
+    """Constant command to all 16 devices; needs no model."""
+
+    name = "constant"
+    value = 0.0
+
+    @classmethod
+    def from_env(cls, env=None):
+        return cls()
+
+    def reset(self, n_lanes: int = 1) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        shape = (16,) if np.ndim(obs) == 1 else (np.shape(obs)[0], 16)
+        return np.full(shape, self.value)
+
+    __call__ = act
+
+
+class PassiveOff(_Constant):
+    """v = 0 for all devices (passive-off)."""
+
+    name = "passive-off"
+    value = 0.0
+
+
+class PassiveOn(_Constant):
+    """v = 1 (10 V) for all devices (passive-on)."""
+
+    name = "passive-on"
+    value = 1.0

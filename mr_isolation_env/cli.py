@@ -1,0 +1,208 @@
+"""``mr-isolation``: thin commands over the library (typer).
+
+This is the one place that knows the plant, the baselines and the agents and resolves
+policy names (ARCHITECTURE.md).
+"""
+
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="MR-damper semi-active control of the smart base-isolated benchmark building.")
+
+
+class Fmt(str, Enum):
+    table = "table"
+    csv = "csv"
+    json = "json"
+    markdown = "markdown"
+
+
+class Orient(str, Enum):
+    both = "both"
+    fpx = "FP-x/FN-y"
+    fpy = "FP-y/FN-x"
+
+
+def _orientations(o: Orient) -> tuple[str, ...]:
+    from .ground_motions import ORIENTATIONS
+
+    return ORIENTATIONS if o == Orient.both else (o.value,)
+
+
+def _policy_factories(names: str) -> dict:
+    from baselines.registry import policy_factory
+
+    out = {}
+    for name in [n.strip() for n in names.split(",") if n.strip()]:
+        try:
+            out[name] = policy_factory(name)
+        except KeyError as exc:
+            raise typer.BadParameter(str(exc.args[0]), param_hint="--policies") from None
+    if not out:
+        raise typer.BadParameter("no policy given", param_hint="--policies")
+    return out
+
+
+def _check_out(out: Optional[Path]) -> None:
+    if out is not None and not out.parent.resolve().is_dir():
+        raise typer.BadParameter(f"output folder does not exist: {out.parent}", param_hint="--out")
+
+
+def _check_records(records: Optional[Path]) -> None:
+    if records is None:
+        return
+    from .ground_motions import load_suite
+
+    try:
+        load_suite("benchmark", records)
+    except (FileNotFoundError, ValueError) as exc:
+        raise typer.BadParameter(str(exc), param_hint="--records") from None
+
+
+def _progress(total: int, description: str):
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn(description), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                    TimeElapsedColumn(), console=Console(stderr=True), transient=True)
+
+
+RECORDS_OPT = typer.Option(None, "--records", help="folder with the benchmark's 7 record files "
+                           "(default: $MR_ISOLATION_RECORDS, else the embedded FEMA P695 stand-ins)")
+STRUCTURE_OPT = typer.Option("embedded", "--structure",
+                             help="'embedded' (reconstruction), 'exact' (STRUC.mat next to the records) or a path")
+POLICIES_OPT = typer.Option("passive-off,passive-on,hierarchical,clipped-optimal", "--policies",
+                            help="comma-separated policy names (also sb3:PATH)")
+
+
+@app.command()
+def info(records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT) -> None:
+    """Model summary: periods, masses, devices, records available."""
+    from rich.console import Console
+
+    from .building import resolve_superstructure
+    from .ground_motions import load_suite, suite_names
+    from .model import BuildingModel
+
+    console = Console()
+    m = BuildingModel(superstructure=resolve_superstructure(structure, records))
+    for k, v in m.summary().items():
+        console.print(f"{k:>24}: {v}", highlight=False)
+    console.print(f"{'suites':>24}: {', '.join(suite_names())}", highlight=False)
+    for r in load_suite("benchmark", records):
+        console.print(f"{'':>24}  {r.label:<10} {r.duration:6.1f} s  PGA {r.peak_acceleration / 9.80665:.2f} g"
+                      f"  {r.station}", highlight=False, markup=False)
+
+
+@app.command()
+def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT,
+             structure: str = STRUCTURE_OPT,
+             orientation: Orient = typer.Option(Orient.both, "--orientation"),
+             fmt: Fmt = typer.Option(Fmt.table, "--format", help="table, csv, json or markdown"),
+             out: Optional[Path] = typer.Option(None, "--out", help="write the results here (atomically)"),
+             plots: Optional[Path] = typer.Option(None, "--plots", help="also write figures to this folder"),
+             intensity: float = typer.Option(1.0, "--intensity", min=1e-6),
+             suite: str = typer.Option("benchmark", "--suite")) -> None:
+    """J1–J9 tables of the baselines (thesis Tables 5.1/5.2) on a suite of records."""
+    from .evaluation import evaluate as run, progress_total, render, render_rich, write_atomic
+
+    factories = _policy_factories(policies)
+    _check_out(out)
+    _check_records(records)
+    orients = _orientations(orientation)
+    total = progress_total(suite, records, None, orients, len(factories))
+    with _progress(total, "simulating") as bar:
+        task = bar.add_task("sim", total=total)
+        df = run(factories, suite=suite, orientations=orients, records_dir=records,
+                 structure=structure, intensity=intensity, progress=lambda n: bar.advance(task, n))
+    if fmt == Fmt.table:
+        from rich.console import Console
+
+        render_rich(df, Console())
+        text = render(df, "markdown") if out else None
+    else:
+        text = render(df, fmt.value)
+        if out is None:
+            sys.stdout.write(text if text.endswith("\n") else text + "\n")
+    if out is not None:
+        write_atomic(out, text)
+    if plots is not None:
+        from .figures import write_case_figures
+
+        write_case_figures(plots, factories, records_dir=records, structure=structure)
+
+
+@app.command()
+def plot(record: str = typer.Option("El Centro", "--record"),
+         orientation: Orient = typer.Option(Orient.fpy, "--orientation"),
+         policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT,
+         structure: str = STRUCTURE_OPT,
+         out: Path = typer.Option(Path("figures"), "--out", help="folder for the PNG files")) -> None:
+    """Thesis figs 5.6–5.14 for one record: responses, forces, commands, loops, J bars."""
+    from .figures import write_case_figures
+
+    factories = _policy_factories(policies)
+    if orientation == Orient.both:
+        raise typer.BadParameter("plot takes one orientation", param_hint="--orientation")
+    paths = write_case_figures(out, factories, records_dir=records, structure=structure,
+                               record=record, orientation=orientation.value)
+    for p in paths:
+        typer.echo(str(p))
+
+
+@app.command()
+def bench(policy: str = typer.Option("hierarchical", "--policy"),
+          records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT,
+          smoke: bool = typer.Option(False, "--smoke", help="tiny sizes, for CI"),
+          out: Optional[Path] = typer.Option(None, "--out", help="also write the figures as JSON")) -> None:
+    """Speed figures: decision time of a policy, env steps/s, vector env, full evaluation."""
+    from .bench import run_bench
+
+    factories = _policy_factories(policy)
+    _check_out(out)
+    report = run_bench(factories, records_dir=records, structure=structure, smoke=smoke)
+    typer.echo(report.text)
+    if out is not None:
+        from .evaluation import write_atomic
+
+        write_atomic(out, report.json)
+
+
+@app.command()
+def identify(voltages: str = typer.Option("0:1:0.05", "--voltages", help="start:stop:step or a comma list"),
+             fmt: Fmt = typer.Option(Fmt.table, "--format"),
+             out: Optional[Path] = typer.Option(None, "--out"),
+             plots: Optional[Path] = typer.Option(None, "--plots", help="folder for figures 2.14–2.30")) -> None:
+    """Identify the extended Bouc–Wen parameters (thesis Table 2.3) of the package's damper."""
+    import numpy as np
+
+    from .identification import identify_command_impl
+
+    _check_out(out)
+    try:
+        if ":" in voltages:
+            a, b, s = map(float, voltages.split(":"))
+            v = np.round(np.arange(a, b + s / 2, s), 10)
+        else:
+            v = np.array([float(x) for x in voltages.split(",")])
+    except ValueError:
+        raise typer.BadParameter(f"cannot read {voltages!r}", param_hint="--voltages") from None
+    f = "csv" if fmt == Fmt.markdown else fmt.value
+    text = identify_command_impl(v, f, out, plots)
+    if out is None:
+        typer.echo(text)
+
+
+def main() -> None:  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

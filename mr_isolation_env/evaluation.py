@@ -1,0 +1,185 @@
+"""Evaluation harness: J1–J9 of policies over a suite of records (SPEC §6; thesis Tables 5.1/5.2).
+
+:func:`evaluate` takes policy *factories* (env -> policy), never names — the CLI resolves
+names. Every (record, orientation) case is one lane of a batched simulation, so each
+policy is one pass over the longest record. The uncontrolled building (no devices) is
+simulated once per case and normalises every J.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .criteria import J_NAMES, criteria, response_peaks
+from .ground_motions import ORIENTATIONS, get_record, load_suite
+from .simulation import N_SUB, simulate_batch
+
+Factory = Callable[[Any], Any]
+COLUMNS = ("record", "orientation", "policy", "stand_in", *J_NAMES)
+
+
+def make_env(structure: str | os.PathLike = "embedded", records_dir: str | os.PathLike | None = None,
+             suite: str = "benchmark", n_sub: int = N_SUB, **config: Any):
+    """An env configured for evaluation (the model and layout the policies are built from)."""
+    from .env import MRBaseIsolationEnv
+
+    return MRBaseIsolationEnv({"structure": str(structure),
+                               "records_dir": str(records_dir) if records_dir else None,
+                               "suite": suite, "n_sub": n_sub, **config})
+
+
+def _cases(suite: str, records_dir, records: Sequence[str] | None, orientations: Iterable[str]):
+    recs = ([get_record(n, suite, records_dir) for n in records] if records
+            else list(load_suite(suite, records_dir)))
+    orientations = tuple(orientations)
+    bad = [o for o in orientations if o not in ORIENTATIONS]
+    if bad:
+        raise ValueError(f"unknown orientation(s) {bad}; valid: {', '.join(ORIENTATIONS)}")
+    return [(r, o) for o in orientations for r in recs]
+
+
+def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
+             orientations: Iterable[str] = ORIENTATIONS, records_dir: str | os.PathLike | None = None,
+             structure: str | os.PathLike = "embedded", intensity: float = 1.0,
+             records: Sequence[str] | None = None, n_sub: int = N_SUB,
+             progress: Callable[[int], None] | None = None) -> pd.DataFrame:
+    """J1–J9 of every policy on every (record, orientation) of a suite.
+
+    ``policies``: name -> factory(env) -> policy (``act(obs batch) -> commands``,
+    ``reset(n_lanes)``). Returns a tidy DataFrame with columns :data:`COLUMNS` plus
+    ``label`` (the record's display label with ``*``/``†``); ``df.attrs["footnotes"]``
+    maps labels to their footnotes.
+    """
+    env = make_env(structure, records_dir, suite, n_sub)
+    cases = _cases(suite, records_dir, records, orientations)
+    grounds = [np.ascontiguousarray(r.components(o, intensity)) for r, o in cases]
+    unc = simulate_batch(env.building.uncontrolled(), grounds, None, n_sub=n_sub, progress=progress)
+    unc_peaks = [response_peaks(h) for h in unc]
+    rows = []
+    for name, factory in policies.items():
+        policy = factory(env)
+        if hasattr(policy, "reset"):
+            try:
+                policy.reset(len(grounds))
+            except TypeError:
+                policy.reset()
+        act = policy.act if hasattr(policy, "act") else policy
+        hist = simulate_batch(env.building, grounds, act, sensors=env.sensors, n_sub=n_sub,
+                              progress=progress)
+        for (rec, o), h, u in zip(cases, hist, unc_peaks):
+            J = criteria(h, u)
+            rows.append({"record": rec.name, "orientation": o, "policy": name,
+                         "stand_in": bool(rec.stand_in), **J, "label": rec.label})
+    df = pd.DataFrame(rows, columns=[*COLUMNS, "label"])
+    df.attrs["footnotes"] = {r.label: r.footnote for r, _ in cases if r.footnote}
+    df.attrs["structure"] = env.building.superstructure.source
+    return df
+
+
+def progress_total(suite: str = "benchmark", records_dir=None, records=None,
+                   orientations: Iterable[str] = ORIENTATIONS, n_policies: int = 4) -> int:
+    """Number of steps :func:`evaluate` reports to ``progress`` (for a progress bar)."""
+    cases = _cases(suite, records_dir, records, orientations)
+    n_max = max(len(r.components(o)) for r, o in cases)
+    return (n_policies + 1) * (n_max - 1)
+
+
+# ---------------------------------------------------------------------------
+# rendering
+# ---------------------------------------------------------------------------
+def _thesis_order(part: pd.DataFrame) -> pd.DataFrame:
+    """Rows grouped by earthquake (suite order), policies in the given order within each."""
+    rec = {r: i for i, r in enumerate(dict.fromkeys(part["record"]))}
+    pol = {p: i for i, p in enumerate(dict.fromkeys(part["policy"]))}
+    key = part["record"].map(rec) * 1000 + part["policy"].map(pol)
+    return part.iloc[np.argsort(key.to_numpy(), kind="stable")]
+
+
+def _with_means(df: pd.DataFrame) -> pd.DataFrame:
+    means = df.groupby("policy", sort=False)[list(J_NAMES)].mean().reset_index()
+    means["label"] = "Mean"
+    return means
+
+
+def render_markdown(df: pd.DataFrame) -> str:
+    """One table per orientation (Earthq. | Case | J1 … J9), values above 1 in bold."""
+    out = []
+    for o, part in df.groupby("orientation", sort=False):
+        out.append(f"**{o}**\n")
+        out.append("| Earthq. | Case | " + " | ".join(J_NAMES) + " |")
+        out.append("|---|---|" + "---:|" * len(J_NAMES))
+        for _, r in pd.concat([_thesis_order(part), _with_means(part)]).iterrows():
+            cells = [f"**{r[j]:.3f}**" if r[j] > 1 else f"{r[j]:.3f}" for j in J_NAMES]
+            out.append(f"| {r['label']} | {r['policy']} | " + " | ".join(cells) + " |")
+        out.append("")
+    out.extend(_footnote_lines(df))
+    return "\n".join(out)
+
+
+def _footnote_lines(df: pd.DataFrame) -> list[str]:
+    lines = [note if note.startswith(lab) else f"{lab}: {note}"
+             for lab, note in df.attrs.get("footnotes", {}).items()]
+    lines.append("Values above 1 (worse than the uncontrolled building) in bold; "
+                 f"structure: {df.attrs.get('structure', '?')}.")
+    return lines
+
+
+def render_rich(df: pd.DataFrame, console=None) -> None:
+    """Print the thesis-layout tables with rich (bold above 1)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = console or Console()
+    for o, part in df.groupby("orientation", sort=False):
+        t = Table(title=f"J1–J9, {o}", title_justify="left")
+        t.add_column("Earthq.")
+        t.add_column("Case")
+        for j in J_NAMES:
+            t.add_column(j, justify="right")
+        prev = None
+        for _, r in pd.concat([_thesis_order(part), _with_means(part)]).iterrows():
+            lab = r["label"] if r["label"] != prev else ""
+            prev = r["label"]
+            t.add_row(lab, r["policy"], *[f"[bold]{r[j]:.3f}[/bold]" if r[j] > 1 else f"{r[j]:.3f}"
+                                          for j in J_NAMES])
+        console.print(t)
+    for line in _footnote_lines(df):
+        console.print(line, highlight=False, markup=False)
+
+
+def render(df: pd.DataFrame, fmt: str) -> str:
+    """Text of the results in ``csv``, ``json`` or ``markdown``."""
+    cols = list(COLUMNS)
+    if fmt == "csv":
+        return df[cols].to_csv(index=False, float_format="%.6f")
+    if fmt == "json":
+        return json.dumps({"rows": json.loads(df[cols].to_json(orient="records")),
+                           "footnotes": df.attrs.get("footnotes", {}),
+                           "structure": df.attrs.get("structure")}, indent=1)
+    if fmt == "markdown":
+        return render_markdown(df)
+    raise ValueError(f"unknown format {fmt!r}; valid: table, csv, json, markdown")
+
+
+def write_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write text to ``path`` atomically (temp file in the same folder, then rename)."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"output folder does not exist: {path.parent}")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    return path

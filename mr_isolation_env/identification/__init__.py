@@ -1,0 +1,1 @@
+"""MR-damper identification (placeholder)."""
