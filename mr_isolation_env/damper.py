@@ -135,21 +135,25 @@ def _dw_dd(w, s, rho, sig, n):
     return rho * (1.0 - sig * s * sw * awn + (sig - 1.0) * awn)
 
 
+#: |w| within this of 1 and moving the same way counts as saturated (dw/dd → 0)
+SAT_TOL = 1e-12
+
+
 @njit(cache=True)
-def advance_w(w, dd, v, p, w_step):
-    """Integrate w over a stroke ``dd`` (m) at voltage ``v``; RK4 with ρ|Δd|/steps ≤ w_step."""
-    if dd == 0.0 or (w >= 1.0 and dd > 0.0) or (w <= -1.0 and dd < 0.0):
-        return w  # no stroke, or saturated in the stroke direction: dw/dd = 0 exactly
-    rho = _rho(v, p)
-    sig = _sigma(v, p)
-    n = _n(v, p)
+def advance_w_params(w, dd, rho, sig, n, w_step):
+    """Integrate w over a stroke ``dd`` (m) with parameters ρ (1/m), σ, n held.
+
+    Classical RK4 in m = ceil(ρ|Δd| / w_step) equal sub-steps, clipped to [−1, 1];
+    a stroke in the direction w is already saturated in (|w| ≥ 1 − SAT_TOL) leaves w
+    unchanged (dw/dd < n·SAT_TOL·ρ there).
+    """
+    if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
+        return w
     s = 1.0 if dd > 0.0 else -1.0
-    x = rho * abs(dd)
-    m = int(np.ceil(x / w_step))
+    m = int(np.ceil(rho * abs(dd) / w_step))
     if m < 1:
         m = 1
-    h = abs(dd) / m  # stroke per sub-step (m); derivative is w.r.t. d, direction s
-    hs = h * s
+    hs = dd / m  # signed stroke per sub-step (m)
     for _ in range(m):
         k1 = _dw_dd(w, s, rho, sig, n)
         k2 = _dw_dd(w + 0.5 * hs * k1, s, rho, sig, n)
@@ -161,6 +165,22 @@ def advance_w(w, dd, v, p, w_step):
         elif w < -1.0:
             w = -1.0
     return w
+
+
+@njit(cache=True)
+def predict_w(w, dd, rho, sig, n):
+    """One explicit Euler step of w over ``dd`` (the predictor's estimate), clipped."""
+    if dd == 0.0:
+        return w
+    s = 1.0 if dd > 0.0 else -1.0
+    w = w + dd * _dw_dd(w, s, rho, sig, n)
+    return min(1.0, max(-1.0, w))
+
+
+@njit(cache=True)
+def advance_w(w, dd, v, p, w_step):
+    """Integrate w over a stroke ``dd`` (m) at voltage ``v``; RK4 with ρ|Δd|/steps ≤ w_step."""
+    return advance_w_params(w, dd, _rho(v, p), _sigma(v, p), _n(v, p), w_step)
 
 
 @njit(cache=True, inline="always")

@@ -1,28 +1,58 @@
-"""The compiled step kernel, batched over lanes (SPEC §1.4 and §2).
+"""The plain (reference) step kernel, batched over lanes (SPEC §1.4 and §2).
 
 One control step of ``dt`` is ``n_sub`` sub-steps of h = dt/n_sub. In each sub-step:
 
-1. the effective voltage follows the command exactly, u(t+h) = v_c + (u − v_c)·e^{−ηh};
-2. predictor: the base state at t+h with the device force held at its start value,
-   the ground acceleration at the sub-step midpoint (linear interpolation);
-3. the hysteretic variable is advanced over the predicted stroke (displacement-domain
-   RK4, :func:`damper.advance_w`, at the mid-step voltage), giving a predicted end force;
-4. corrector: the full state with the device force held at the average of the start
-   and predicted end forces; w and r re-evaluated on the corrected stroke.
+1. the effective voltage follows the command exactly, u(t+h) = v_c + (u − v_c)·e^{−ηh}
+   (snapped to v_c once within ``U_SNAP``, so a held command is reached exactly);
+2. predictor: the base state at t+h with the device force held at its start value and
+   the ground acceleration at the sub-step midpoint (linear interpolation); the end force
+   from one Euler step of w over the predicted stroke (Heun's predictor);
+3. corrector: the full state with the device force held at the average of the start and
+   predicted end forces; w advanced over the corrected stroke by displacement-domain RK4
+   (:func:`damper.advance_w_params`, ρ|Δd| ≤ w_step per RK4 step) at the mid-step
+   voltage, and the end force evaluated at the end voltage.
 
-The linear part uses the exact ZOH matrices (Φ, Γ_g, Γ_f) of the sub-step. Lanes are
-independent; lanes with ``active[l] == False`` are left untouched.
+The linear part uses the exact ZOH matrices (Φ, Γ_g, Γ_f) of the sub-step as dense
+54×54 products. :mod:`.fast_kernel` computes the same scheme in modal coordinates;
+this kernel is the readable reference the fast one is tested against.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange  # noqa: F401  (prange kept for future parallel builds)
+from numba import njit
 
-from .damper import advance_w, resisting_force_scalar
+from .damper import _kw, _kxd, _n, _rho, _sigma, advance_w_params, predict_w
 
-_BD = (24, 25, 26)  # base displacement state indices
-_BV = (51, 52, 53)  # base velocity state indices
+#: a lagged voltage this close to its command is set equal to it (normalised units)
+U_SNAP = 1e-10
+N_DEV = 16
+
+
+@njit(cache=True, inline="always")
+def lag(u, vc, decay):
+    """Exact driver-lag update with snapping (SPEC §2)."""
+    x = vc + (u - vc) * decay
+    if abs(x - vc) < U_SNAP:
+        x = vc
+    return x
+
+
+@njit(cache=True)
+def predicted_forces(w, r, d0, d1, dv1, um, ue, p, out):
+    """Heun predictor: end forces r_pred (kN) from one Euler step of w (mid-step voltage um)."""
+    for k in range(N_DEV):
+        wp = predict_w(w[k], d1[k] - d0[k], _rho(um[k], p), _sigma(um[k], p), _n(um[k], p))
+        out[k] = p[0] * d1[k] + _kxd(ue[k], p) * dv1[k] + _kw(ue[k], p) * wp
+
+
+@njit(cache=True)
+def corrected_devices(w, r, d0, d1, dv1, um, ue, p, w_step):
+    """Corrector: advance w over the corrected stroke, end resisting force, in place."""
+    for k in range(N_DEV):
+        w[k] = advance_w_params(w[k], d1[k] - d0[k], _rho(um[k], p), _sigma(um[k], p),
+                                _n(um[k], p), w_step)
+        r[k] = p[0] * d1[k] + _kxd(ue[k], p) * dv1[k] + _kw(ue[k], p) * w[k]
 
 
 @njit(cache=True)
@@ -36,15 +66,16 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
     """
     L = z.shape[0]
     ns = z.shape[1]
-    nd = 16
     zn = np.empty(ns)
-    fgen = np.empty(3)
+    f0 = np.empty(3)
+    df = np.empty(3)
     bs = np.empty(6)
-    d0 = np.empty(nd)
-    d1 = np.empty(nd)
-    dv1 = np.empty(nd)
-    rp = np.empty(nd)
-    um = np.empty(nd)
+    d0 = np.empty(N_DEV)
+    d1 = np.empty(N_DEV)
+    dv1 = np.empty(N_DEV)
+    rp = np.empty(N_DEV)
+    um = np.empty(N_DEV)
+    ue = np.empty(N_DEV)
     for l in range(L):
         if not active[l]:
             continue
@@ -52,61 +83,52 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
             frac = (j + 0.5) / n_sub
             agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
             agy = ag0[l, 1] + frac * (ag1[l, 1] - ag0[l, 1])
+            for i in range(3):
+                f0[i] = 0.0
+                df[i] = 0.0
             if has_devices:
-                for k in range(nd):
-                    vc = cmd[l, k]
-                    um[k] = vc + (u[l, k] - vc) * decay_half
-                    u[l, k] = vc + (u[l, k] - vc) * decay
-                    d0[k] = (P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26])
-                # generalised force on the base, F = −Pᵀ r (start of sub-step)
-                for i in range(3):
-                    acc = 0.0
-                    for k in range(nd):
-                        acc -= P[k, i] * r[l, k]
-                    fgen[i] = acc
-                # predictor on the 6 base states only
-                for q in range(6):
-                    row = _BD[q] if q < 3 else _BV[q - 3]
+                for k in range(N_DEV):
+                    um[k] = lag(u[l, k], cmd[l, k], decay_half)
+                    ue[k] = lag(u[l, k], cmd[l, k], decay)
+                    d0[k] = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
+                    for i in range(3):
+                        f0[i] -= P[k, i] * r[l, k]  # generalised force on the base, −Pᵀ r
+                for q in range(6):  # predictor on the 6 base states
+                    row = 24 + q if q < 3 else 48 + q
                     acc = Gg[row, 0] * agx + Gg[row, 1] * agy
                     for i in range(3):
-                        acc += Gf[row, i] * fgen[i]
+                        acc += Gf[row, i] * f0[i]
                     for c in range(ns):
                         acc += Phi[row, c] * z[l, c]
                     bs[q] = acc
-                for k in range(nd):
+                for k in range(N_DEV):
                     d1[k] = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
                     dv1[k] = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
-                    wp = advance_w(w[l, k], d1[k] - d0[k], um[k], p, w_step)
-                    rp[k] = resisting_force_scalar(d1[k], dv1[k], wp, u[l, k], p)
-                for i in range(3):
-                    acc = 0.0
-                    for k in range(nd):
-                        acc -= P[k, i] * 0.5 * (r[l, k] + rp[k])
-                    fgen[i] = acc
-            else:
-                fgen[0] = 0.0
-                fgen[1] = 0.0
-                fgen[2] = 0.0
-            # corrector: full state
-            for row in range(ns):
+                predicted_forces(w[l], r[l], d0, d1, dv1, um, ue, p, rp)
+                for k in range(N_DEV):
+                    for i in range(3):
+                        df[i] -= P[k, i] * 0.5 * (rp[k] - r[l, k])
+            for row in range(ns):  # corrector: F_avg = f0 + df
                 acc = Gg[row, 0] * agx + Gg[row, 1] * agy
-                acc += Gf[row, 0] * fgen[0] + Gf[row, 1] * fgen[1] + Gf[row, 2] * fgen[2]
+                for i in range(3):
+                    acc += Gf[row, i] * (f0[i] + df[i])
                 for c in range(ns):
                     acc += Phi[row, c] * z[l, c]
                 zn[row] = acc
             for row in range(ns):
                 z[l, row] = zn[row]
             if has_devices:
-                for k in range(nd):
-                    d1k = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
-                    dv1k = P[k, 0] * z[l, 51] + P[k, 1] * z[l, 52] + P[k, 2] * z[l, 53]
-                    w[l, k] = advance_w(w[l, k], d1k - d0[k], um[k], p, w_step)
-                    r[l, k] = resisting_force_scalar(d1k, dv1k, w[l, k], u[l, k], p)
+                for k in range(N_DEV):
+                    d1[k] = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
+                    dv1[k] = P[k, 0] * z[l, 51] + P[k, 1] * z[l, 52] + P[k, 2] * z[l, 53]
+                corrected_devices(w[l], r[l], d0, d1, dv1, um, ue, p, w_step)
+                for k in range(N_DEV):
+                    u[l, k] = ue[k]
 
 
 @njit(cache=True)
 def outputs_lanes(z, r, Cz, Dr, y):
-    """y[l] = Cz z[l] + Dr r[l] for every lane (response sample, see simulation.OUTPUTS)."""
+    """y[l] = Cz z[l] + Dr r[l] for every lane (response sample, see responses.OUTPUTS)."""
     L = z.shape[0]
     ny = Cz.shape[0]
     ns = Cz.shape[1]

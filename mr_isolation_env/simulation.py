@@ -14,6 +14,15 @@ from typing import Callable
 import numpy as np
 
 from .damper import W_STEP
+from .fast_kernel import (
+    PARALLEL_MIN_LANES,
+    ModalPlant,
+    modal_plant,
+    outputs_lanes_modal,
+    outputs_lanes_modal_parallel,
+    step_lanes_modal,
+    step_lanes_modal_parallel,
+)
 from .kernel import outputs_lanes, step_lanes
 from .model import N_DEVICES, N_STATE, BuildingModel
 from .observation import Sensors
@@ -29,62 +38,118 @@ class Simulator:
     """L lanes of the plant, stepped together (physics only, no Gymnasium).
 
     ``dt``: control period (s); ``n_sub``: integration sub-steps per control step;
-    ``w_step``: RK4 step bound of the damper's w-integration (ρ·|Δd|).
+    ``w_step``: RK4 step bound of the damper's w-integration (ρ·|Δd|); ``fast``: use the
+    modal, parallel kernel (:mod:`.fast_kernel`) instead of the dense reference
+    (:mod:`.kernel`) — same scheme, same results to rounding.
     """
 
     def __init__(self, model: BuildingModel, n_lanes: int = 1, dt: float = DT,
-                 n_sub: int = N_SUB, w_step: float = W_STEP) -> None:
-        if n_lanes < 1:
-            raise ValueError(f"n_lanes must be ≥ 1, got {n_lanes}")
+                 n_sub: int = N_SUB, w_step: float = W_STEP, fast: bool = True) -> None:
+        if int(n_lanes) != n_lanes or n_lanes < 1:
+            raise ValueError(f"n_lanes must be a whole number ≥ 1, got {n_lanes}")
         if int(n_sub) != n_sub or n_sub < 1:
             raise ValueError(f"n_sub must be a whole number ≥ 1, got {n_sub}")
+        if not (np.isfinite(w_step) and w_step > 0):
+            raise ValueError(f"w_step must be positive, got {w_step}")
         self.model = model
         self.dt = float(dt)
         self.n_sub = int(n_sub)
         self.w_step = float(w_step)
         self.n_lanes = int(n_lanes)
+        self.fast = bool(fast)
         h = self.dt / self.n_sub
-        Phi, Gg, Gf = _discretized(model, h)
-        self._Phi, self._Gg, self._Gf = Phi, Gg, Gf
+        self._Phi, self._Gg, self._Gf = _discretized(model, h)
         self._P = np.ascontiguousarray(model.P)
         self._p = np.ascontiguousarray(model.damper.values, dtype=float)
         eta = model.damper.eta
         self._decay = float(np.exp(-eta * h))
         self._decay_half = float(np.exp(-eta * h / 2))
         self._Cz, self._Dr = output_maps(model)
-        self.z = np.zeros((n_lanes, N_STATE))
+        if self.fast:
+            self._modal = _modal(model, h)
+            self._Cb, self._Cm, self._rows_m = _modal_outputs(self._Cz, self._modal.V)
+            par = self.n_lanes >= PARALLEL_MIN_LANES
+            self._step_modal = step_lanes_modal_parallel if par else step_lanes_modal
+            self._outputs_modal = outputs_lanes_modal_parallel if par else outputs_lanes_modal
         self.w = np.zeros((n_lanes, N_DEVICES))
         self.u = np.zeros((n_lanes, N_DEVICES))
         self.r = np.zeros((n_lanes, N_DEVICES))
+        self._z = np.zeros((n_lanes, N_STATE))
+        self._q = np.zeros((n_lanes, 27), dtype=np.complex128)
+        self._zb = np.zeros((n_lanes, 6))
+        self._cache = np.full((n_lanes, N_DEVICES, 7), np.nan)
         self._y = np.zeros((n_lanes, N_OUTPUTS))
         self._all = np.ones(n_lanes, dtype=np.bool_)
+
+    @property
+    def z(self) -> np.ndarray:
+        """Plant states (L, 54) (reconstructed from the modal state on the fast path)."""
+        if self.fast:
+            return 2.0 * (self._q @ self._modal.V.T).real
+        return self._z
 
     def reset(self, lanes: np.ndarray | None = None) -> None:
         """Put lanes (all by default) at rest: zero state, w = 0, zero voltage."""
         sel = slice(None) if lanes is None else lanes
-        for a in (self.z, self.w, self.u, self.r):
+        for a in (self._z, self._q, self._zb, self.w, self.u, self.r):
             a[sel] = 0.0
+        self._cache[sel] = np.nan
 
     def step(self, commands: np.ndarray, ag0: np.ndarray, ag1: np.ndarray,
              active: np.ndarray | None = None) -> None:
         """Advance one control step with commands (L,16) ∈ [0,1] held, ground (L,2) at ends."""
-        step_lanes(self.z, self.w, self.u, self.r, commands, ag0, ag1,
-                   self._all if active is None else active, self._Phi, self._Gg, self._Gf,
-                   self._P, self._p, self._decay, self._decay_half, self.n_sub,
-                   self.model.with_devices, self.w_step)
+        act = self._all if active is None else active
+        if self.fast:
+            m = self._modal
+            self._step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
+                             ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
+                             self._decay, self._decay_half, self.n_sub, self.model.with_devices,
+                             self.w_step)
+        else:
+            step_lanes(self._z, self.w, self.u, self.r, commands, ag0, ag1, act, self._Phi,
+                       self._Gg, self._Gf, self._P, self._p, self._decay, self._decay_half,
+                       self.n_sub, self.model.with_devices, self.w_step)
 
     def outputs(self) -> np.ndarray:
         """Current response samples (L, N_OUTPUTS); a view overwritten by the next call."""
-        outputs_lanes(self.z, self.r, self._Cz, self._Dr, self._y)
+        if self.fast:
+            self._outputs_modal(self._q, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
+                                self._Dr, self._y)
+        else:
+            outputs_lanes(self._z, self.r, self._Cz, self._Dr, self._y)
         return self._y
 
     def check_finite(self) -> None:
         """Raise a diagnostic if any lane's state went non-finite."""
-        bad = ~np.isfinite(self.z).all(axis=1) | ~np.isfinite(self.r).all(axis=1)
+        state = self._zb if self.fast else self._z
+        bad = ~np.isfinite(state).all(axis=1) | ~np.isfinite(self.r).all(axis=1)
         if bad.any():
             raise FloatingPointError(
                 f"non-finite plant state in lane(s) {np.flatnonzero(bad).tolist()}: "
                 "check the record and the damper parameters")
+
+
+def _modal_outputs(Cz: np.ndarray, V: np.ndarray):
+    base = np.r_[24:27, 51:54]
+    Cb = np.ascontiguousarray(Cz[:, base])
+    rest = Cz.copy()
+    rest[:, base] = 0.0
+    rows = np.flatnonzero(np.any(rest != 0.0, axis=1))
+    Cm = np.ascontiguousarray(rest[rows] @ V)
+    return Cb, Cm, rows.astype(np.int64)
+
+
+_MODAL_CACHE: OrderedDict = OrderedDict()
+
+
+def _modal(model: BuildingModel, h: float) -> ModalPlant:
+    key = (model.key, round(h, 12))
+    if key not in _MODAL_CACHE:
+        Phi, Gg, Gf = _discretized(model, h)
+        _MODAL_CACHE[key] = modal_plant(model.continuous[0], Phi, Gg, Gf, h)
+        if len(_MODAL_CACHE) > 16:
+            _MODAL_CACHE.popitem(last=False)
+    return _MODAL_CACHE[key]
 
 
 _DISCRETE_CACHE: OrderedDict = OrderedDict()
@@ -115,7 +180,8 @@ def _check_ground(ground: np.ndarray, what: str = "ground") -> np.ndarray:
 def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Policy | None = None,
                    *, sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
                    w_step: float = W_STEP, labels: list[str] | None = None,
-                   progress: Callable[[int], None] | None = None) -> list[ResponseHistory]:
+                   progress: Callable[[int], None] | None = None,
+                   fast: bool = True) -> list[ResponseHistory]:
     """Run several records at once, one lane each (records may differ in length).
 
     ``policy(observations (L, n)) -> commands (L, 16)`` is called at every t_k with the
@@ -133,7 +199,7 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
     G = np.zeros((L, n_max, 2))
     for i, g in enumerate(grounds):
         G[i, : len(g)] = g
-    sim = Simulator(model, L, dt, n_sub, w_step)
+    sim = Simulator(model, L, dt, n_sub, w_step, fast)
     sensors = sensors or Sensors()
     sensors.reset()
     y = np.zeros((L, n_max, N_OUTPUTS))
@@ -174,7 +240,7 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
 
 def simulate(model: BuildingModel, ground: np.ndarray, policy: Policy | None = None, *,
              sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
-             w_step: float = W_STEP, label: str = "") -> ResponseHistory:
+             w_step: float = W_STEP, label: str = "", fast: bool = True) -> ResponseHistory:
     """Run one record (ground (N,2), m/s², sampled at dt) under ``policy``.
 
     ``policy(observation) -> 16 commands`` is called at every t_k with the observation
@@ -186,7 +252,7 @@ def simulate(model: BuildingModel, ground: np.ndarray, policy: Policy | None = N
         def batch_policy(obs: np.ndarray) -> np.ndarray:
             return np.asarray(policy(obs[0]), dtype=float).reshape(1, N_DEVICES)
     return simulate_batch(model, [ground], batch_policy, sensors=sensors, dt=dt, n_sub=n_sub,
-                          w_step=w_step, labels=[label])[0]
+                          w_step=w_step, labels=[label], fast=fast)[0]
 
 
 _UNCONTROLLED_CACHE: OrderedDict = OrderedDict()

@@ -48,12 +48,14 @@ import numpy as np
 
 from ._checks import not_constant, series_set
 from .excitation import last_loading_phase, plastic_samples
+from .kappa_x import check_plastic_fit
 
 #: fraction of the stroke from X_min after which the loading branch counts as plastic
 PLASTIC_FRACTION = 0.3
 #: derivative-fit window suited to noisy data (see DesignPoints.window)
 NOISY_WINDOW = 0.3
-#: least ρ·(X_max − x_*) for which w̄ is saturated on the plastic branch (1 − w̄ ≲ e^{-10})
+#: least ρ·(x_p − x_*), x_p the start of the regressed plastic branch, for which w̄ is
+#: saturated there (1 − w̄ ≲ e^{−n·8} ≈ 1e-5)
 MIN_REACH = 8.0
 
 
@@ -175,17 +177,15 @@ def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = Desi
     x_min, x_max = float(x[0]), float(x[-1])
     # step 1: plastic-branch regression (eq. 2.14) over all steady half-cycles:
     # F_n = κ_ẋ ẋ + κ_w s, s = +1 loading / −1 unloading (w̄ = ±1 there)
-    plastic, s_dir = plastic_samples(x_all, plastic_fraction)
     xd_all, fn_all = arr["velocity"], arr["f_n"]
+    plastic, s_dir = plastic_samples(x_all, plastic_fraction, xd_all)
     if plastic.sum() < 10 or np.ptp(xd_all[plastic & (s_dir > 0)]) <= 1e-9 * np.max(np.abs(xd_all)):
         raise ValueError("the velocity does not vary on the plastic branch; κ_ẋ cannot be regressed "
                          "(use a T-wave with non-constant loading velocity)")
     design_matrix = np.column_stack([xd_all[plastic], s_dir[plastic]])
     coef, *_ = np.linalg.lstsq(design_matrix, fn_all[plastic], rcond=None)
     kxd, kw_reg = float(coef[0]), float(coef[1])
-    if not kw_reg > 0:
-        raise ValueError(f"plastic-branch intercept κ_w = {kw_reg:.4g} kN is not positive; the "
-                         "response shows no hysteretic (dry-friction) force")
+    check_plastic_fit(fn_all[plastic] - design_matrix @ coef, kw_reg, "T-wave")
     # step 2: θ on the loading phase (A.6)
     theta = fn - kxd * xd
     if theta[0] > -0.5 * kw_reg:
@@ -204,7 +204,8 @@ def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = Desi
     # design points x_*2 > x_*1 > x_*
     k_star = int(np.searchsorted(np.maximum.accumulate(x), x_star))
     x1 = design.x1 if design.x1 is not None else _refine(
-        x, theta, _crossing(x, theta, design.w1 * kw_reg, k_star, "θ(x_*1)"), design.w1 * kw_reg, h, deg)
+        x, theta, _crossing(x, theta, design.w1 * kw_reg, k_star, "θ(x_*1)"), design.w1 * kw_reg,
+        h, deg)
     x2 = design.x2 if design.x2 is not None else x_star + design.x2_fraction * (x_max - x_star)
     if not x_star < x1 < x2 <= x_max:
         raise ValueError(f"design points must satisfy x_* < x_*1 < x_*2 ≤ X_max; got "
@@ -225,23 +226,24 @@ def appendix_a_steps(displacement, velocity, f_n, *, design: DesignPoints = Desi
     kw_a10 = float((a / b) ** (1.0 / n))
     kw = kw_reg if kappa_w_source == "regression" else kw_a10
     rho = a / kw  # (A.11)
+    reach = rho * (x_min + plastic_fraction * (x_max - x_min) - x_star)
+    if reach < min_reach:
+        raise ValueError(f"amplitude too small: ρ·(x_plastic − x_*) = {reach:.3g} < {min_reach}, "
+                         "w̄ is not saturated where the plastic branch is regressed (increase the "
+                         "T-wave amplitude)")
     w_bar = theta / kw  # (A.12)
     # step 7: σ at x_*3 < x_* (A.13)
-    hw = h
     x3 = design.x3 if design.x3 is not None else _refine(
-        x, w_bar, _crossing(x, w_bar, -design.w3, 0, "w̄(x_*3)"), -design.w3, hw, deg)
+        x, w_bar, _crossing(x, w_bar, -design.w3, 0, "w̄(x_*3)"), -design.w3, h, deg)
     if not x_min <= x3 < x_star:
-        raise ValueError(f"design point x_*3 = {x3:.6g} m must satisfy X_min ≤ x_*3 < x_* = {x_star:.6g} m")
-    w3, dw3 = local_fit(x, w_bar, x3, hw, deg)
+        raise ValueError(f"design point x_*3 = {x3:.6g} m must satisfy X_min ≤ x_*3 < x_* = "
+                         f"{x_star:.6g} m")
+    w3, dw3 = local_fit(x, w_bar, x3, h, deg)
     if not w3 < 0:
         raise ValueError(f"w̄(x_*3) = {w3:.4g} must be negative (x_*3 < x_*)")
     sigma = 0.5 * ((dw3 / rho - 1.0) / (-w3) ** n + 1.0)
-    reach = rho * (x_max - x_star)
-    if reach < min_reach:
-        raise ValueError(f"amplitude too small: ρ·(X_max − x_*) = {reach:.3g} < {min_reach}; the "
-                         "plastic branch w̄ ≈ 1 is not reached (increase the T-wave amplitude)")
     if not all(np.isfinite(v) for v in (kw, kw_a10, rho, sigma)):
         raise ValueError("appendix-A steps produced non-finite parameters")
     return AppendixAResult(kxd, kw_reg, float(x_star), float(a), float(x1), float(x2), float(x3),
-                           n, float(b), kw, kw_a10, float(rho), float(sigma), x_min, x_max, float(reach),
-                           x, xd, fn, theta)
+                           n, float(b), kw, kw_a10, float(rho), float(sigma), x_min, x_max,
+                           float(reach), x, xd, fn, theta)

@@ -17,9 +17,11 @@ All displacements in m, velocities in m/s, times in s, voltages normalised
   locate the steady cycle in measured (possibly noisy) data.
 
 Defaults are chosen for the benchmark device (ρ ≈ 650 1/m, i.e. w crosses from
-−1 to +1 within ≈ 1.5–3 mm of stroke): a 0.2 m sinusoid for κ_x and a 0.05 m
-T-wave, both far beyond the "yield" stroke, so the plastic branch w̄ ≈ ±1 is
-reached on most of every half-cycle (ρ·stroke ≈ 65).
+−1 to +1 within ≈ 2–3 mm of stroke): the 0.5 m / 0.25 Hz sinusoid of thesis
+fig. 2.13 for κ_x (ρ·stroke ≈ 650) and a 0.05 m / 1 s T-wave (ρ·stroke ≈ 65), both
+far beyond the "yield" stroke, so the plastic branch w̄ ≈ ±1 covers most of every
+half-cycle. The identification refuses T-waves and sinusoids below
+≈ 0.02–0.03 m amplitude for this device (see ``appendix_a.MIN_REACH``).
 """
 
 from __future__ import annotations
@@ -36,13 +38,13 @@ from ._checks import as_series, positive
 #: large sinusoid for κ_x (thesis §2.5): amplitude (m), frequency (Hz), cycles, dt (s)
 SINE_AMPLITUDE = 0.5
 SINE_FREQUENCY = 0.25
-SINE_CYCLES = 5
-SINE_DT = 1e-3
+SINE_CYCLES = 7
+SINE_DT = 5e-4
 #: T-wave of appendix A: amplitude (m), period T (s), T⁺/T, cycles, dt (s)
 TWAVE_AMPLITUDE = 0.05
 TWAVE_PERIOD = 1.0
 TWAVE_LOADING_FRACTION = 0.5
-TWAVE_CYCLES = 6
+TWAVE_CYCLES = 11
 TWAVE_DT = 2e-4
 
 
@@ -75,8 +77,9 @@ def sinusoid(amplitude: float = SINE_AMPLITUDE, frequency: float = SINE_FREQUENC
              n_cycles: int = SINE_CYCLES, dt: float = SINE_DT) -> Excitation:
     """x(t) = A·sin(2πft) over ``n_cycles`` periods; analytic velocity.
 
-    Defaults: A = 0.2 m, f = 0.5 Hz, 3 cycles, dt = 1 ms (the first cycle is
-    the transient from w(0) = 0; the identification uses the last one).
+    Defaults: A = 0.5 m, f = 0.25 Hz (thesis fig. 2.13, SPEC §2 sanity test),
+    7 cycles, dt = 0.5 ms. Samples before the second reversal are the start-up
+    transient from w(0) = 0 and are not used.
     """
     amplitude = positive("amplitude", amplitude)
     frequency = positive("frequency", frequency)
@@ -99,8 +102,9 @@ def t_wave(amplitude: float = TWAVE_AMPLITUDE, period: float = TWAVE_PERIOD,
     half-cosine. The velocity is continuous, zero at the reversals and varies
     over the plastic branch, which the regression for κ_ẋ needs. With
     ``loading_fraction`` = ½ this is a sinusoid. Defaults: A = 0.05 m (stroke
-    0.1 m, ρ·stroke ≈ 65 for the benchmark device), T = 2 s, T⁺ = T/2, 3
-    periods, dt = 0.2 ms (≈ 70 samples across the 1.3 mm transition around x_*).
+    0.1 m, ρ·stroke ≈ 65 for the benchmark device; peak velocity 0.31 m/s),
+    T = 1 s, T⁺ = T/2, 11 periods (the first is the start-up transient), dt =
+    0.2 ms (≈ 180 samples across the ≈ 1.3 mm from X_min to x_*).
     """
     amplitude = positive("amplitude", amplitude)
     period = positive("period", period)

@@ -28,12 +28,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import not_constant, series_set
-from .excitation import plastic_samples
+from .excitation import plastic_samples, reversals
 
 #: fraction of the stroke after each reversal excluded from the plastic branch
 PLASTIC_MARGIN = 0.2
 #: half-length of the main-diameter chord as a fraction of the half stroke (thesis: 0.2/0.5)
 CHORD_FRACTION = 0.4
+#: least (plastic-branch start − transition length)/transition length of the sinusoid
+MIN_TRANSITION_RATIO = 8.0
+#: largest RMS residual of a plastic-branch regression, as a fraction of κ_w
+MAX_PLASTIC_RESIDUAL = 0.1
 #: relative gap |κ̂_x/implied − 1| below which κ̂_x counts as a good estimate
 GOOD_TOLERANCE = 0.01
 
@@ -130,6 +134,44 @@ def plastic_branch_separation(displacement, velocity, force, kappa_x: float, *,
     return Separation(float(kappa_x), sep, sep / scale, lever, implied, diag)
 
 
+def transition_length(displacement: np.ndarray, w: np.ndarray) -> float:
+    """Median stroke (m) from a reversal until w changes sign (the 'yield' stroke ≈ 1/ρ).
+
+    Positions are local means over ±1 % of the half-cycle, so displacement noise
+    (and the noise-biased extreme a reversal detector picks) does not inflate it.
+    """
+    rev = reversals(displacement)
+    x = np.asarray(displacement, dtype=float)
+    out = []
+    for j in range(1, len(rev) - 1):
+        i0, i1 = int(rev[j]), int(rev[j + 1])
+        k = max(1, (i1 - i0) // 100)
+        s_new = 1.0 if x[i1] > x[i0] else -1.0
+        hit = np.flatnonzero(s_new * w[i0:i1] > 0)
+        ic = i0 + int(hit[0]) if hit.size else i1
+        x0 = x[max(0, i0 - k):i0 + k + 1].mean()
+        xc = x[max(0, ic - k):ic + k + 1].mean()
+        out.append(max(s_new * (xc - x0), 0.0))
+    if not out:
+        raise ValueError("need at least one complete cycle after the first reversal")
+    return max(float(np.median(out)), 1e-12)
+
+
+def check_plastic_fit(residual: np.ndarray, kappa_w: float, what: str,
+                      tol: float = MAX_PLASTIC_RESIDUAL) -> None:
+    """Raise ``ValueError`` unless the plastic-branch regression is a straight line:
+    κ_w > 0 and RMS(residual) ≤ ``tol``·κ_w (w̄ = ±1 holds on the branch)."""
+    if not kappa_w > 0:
+        raise ValueError(f"{what}: plastic-branch intercept κ_w = {kappa_w:.4g} kN is not positive; "
+                         "the amplitude is too small to reach the plastic branch (or the device "
+                         "shows no hysteretic force)")
+    rms = float(np.sqrt(np.mean(residual**2)))
+    if rms > tol * kappa_w:
+        raise ValueError(f"{what}: the plastic branch is not a straight line (RMS residual "
+                         f"{rms:.3g} kN = {rms / kappa_w:.1%} of κ_w); the amplitude is too small "
+                         "to reach the plastic branch w̄ ≈ ±1")
+
+
 def average_inclination(displacement, velocity, force, *, margin: float = PLASTIC_MARGIN,
                         chord: float = CHORD_FRACTION) -> float:
     """Slope (kN/m) of the loop's main diameter (thesis §2.6.1: κ_x = 82.8/0.4).
@@ -172,6 +214,14 @@ def estimate_kappa_x(displacement, velocity, force, *, margin: float = PLASTIC_M
     x, xd, f, m, s = _steady(displacement, velocity, force, margin)
     design = np.column_stack([x[m], xd[m], s[m]])
     coef, *_ = np.linalg.lstsq(design, f[m], rcond=None)
-    k = float(coef[0])
+    k, kw = float(coef[0]), float(coef[2])
+    check_plastic_fit(f[m] - design @ coef, kw, "sinusoid")
+    w_est = (f - k * x - coef[1] * xd) / kw
+    d0 = transition_length(x, w_est)
+    ratio = (margin * float(np.ptp(x)) - d0) / d0
+    if ratio < MIN_TRANSITION_RATIO:
+        raise ValueError(f"sinusoid amplitude too small: the plastic branch starts only {ratio:.3g} "
+                         f"transition lengths ({d0 * 1e3:.3g} mm) beyond w = 0, need "
+                         f"{MIN_TRANSITION_RATIO}")
     chk = plastic_branch_separation(displacement, velocity, force, k, margin=margin, tol=tol)
     return KappaXEstimate(k, k0, chk)

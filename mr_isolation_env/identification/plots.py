@@ -50,6 +50,7 @@ def plot_parameters(sweep: pd.DataFrame, out_dir: Path, params: DamperParameters
             ax.plot(table["v"], table[col], "x", ms=4, color="0.4", label="thesis Table 2.3")
         ax.set_xlabel("v (normalised voltage)")
         ax.set_ylabel(_LABELS[col])
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("Extended normalised Bouc–Wen parameters versus voltage")

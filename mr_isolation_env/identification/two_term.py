@@ -85,9 +85,13 @@ def _rhs(w, s, rho, sig, n):
     return rho * (1.0 - sig * s * sw * awn + (sig - 1.0) * awn)
 
 
+#: |w| within this of 1 and moving the same way counts as saturated (as in damper.py)
+SAT_TOL = 1e-12
+
+
 @njit(cache=True)
 def _advance(w, dd, rho, sig, n, w_step):
-    if dd == 0.0:
+    if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
         return w
     s = 1.0 if dd > 0.0 else -1.0
     m = max(1, int(np.ceil(rho * abs(dd) / w_step)))
