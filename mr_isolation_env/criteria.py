@@ -87,28 +87,3 @@ def criteria(controlled: ResponsePeaks | ResponseHistory,
 #: names of the per-step reward terms, one per criterion
 TERM_NAMES = ("q1_base_shear", "q2_storey_shear", "q3_base_disp", "q4_drift", "q5_floor_acc",
               "q6_device_force", "q7_base_disp_sq", "q8_floor_acc_sq", "q9_device_power")
-
-
-def instantaneous_terms(y: np.ndarray, u: ResponsePeaks, dt: float, input_scale: float) -> np.ndarray:
-    """The nine per-step integrands q_j(t) of one sample y (N_OUTPUTS,), SPEC §7.
-
-    q1..q5: ‖V_0‖, ‖V_1‖, max_i‖d_i‖, max_f‖drift_f‖, max_f‖a_f‖ over the uncontrolled
-    peaks; q6: ‖Σ F_k‖ / max‖V̂_0‖; q7, q8: the squared ratios whose time mean is J7²,
-    J8² when one point/floor dominates; q9: device power Σ r_k ḋ_k · dt over
-    ``input_scale`` (the uncontrolled input energy), so Σ_t q9 ≈ J9 · (input ratio).
-    """
-    iso = np.hypot(y[OUTPUTS["iso"]][:8], y[OUTPUTS["iso"]][8:]).max()
-    acc = np.hypot(y[OUTPUTS["acc"]][:8], y[OUTPUTS["acc"]][8:]).max()
-    drift = np.hypot(y[OUTPUTS["drift"]][:8], y[OUTPUTS["drift"]][8:]).max()
-    f = y[OUTPUTS["force"]]
-    out = np.empty(9)
-    out[0] = np.hypot(*y[OUTPUTS["V0"]]) / u.V0
-    out[1] = np.hypot(*y[OUTPUTS["V1"]]) / u.V1
-    out[2] = iso / u.iso
-    out[3] = drift / u.drift
-    out[4] = acc / u.acc
-    out[5] = np.hypot(f[:8].sum(), f[8:].sum()) / u.V0
-    out[6] = (iso / u.iso_rms) ** 2
-    out[7] = (acc / u.acc_rms) ** 2
-    out[8] = -(f * y[OUTPUTS["stroke_vel"]]).sum() * dt / input_scale if input_scale > 0 else 0.0
-    return out

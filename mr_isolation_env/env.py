@@ -3,8 +3,8 @@
 The env orchestrates the Gymnasium-free parts: it owns the RNG and the episode,
 picks a record, asks the :class:`~.simulation.Simulator` to step, builds the
 observation with :class:`~.observation.Sensors` and the reward from the criteria's
-integrands (:func:`~.criteria.instantaneous_terms`), so reward and reported J cannot
-drift apart.
+integrands (:func:`~.running_criteria.accumulate_lanes`, the same pass that accumulates
+the episode's J1–J9), so reward and reported J cannot drift apart.
 
 Episode: one record (both horizontal components, one orientation) from t = 0 to its
 end, one step per 0.005 s; truncated at the record's end. Terminated only when the
@@ -30,14 +30,17 @@ import numpy as np
 from gymnasium import spaces
 
 from .building import resolve_superstructure
-from .criteria import J_NAMES, TERM_NAMES, criteria, instantaneous_terms, response_peaks
+from .criteria import J_NAMES, TERM_NAMES
 from .damper import DEFAULT_ETA, DamperParameters
 from .ground_motions import ORIENTATIONS, get_record, load_suite
 from .model import N_DEVICES, BuildingModel, ControlModel
 from .observation import OBS_BOUND, ObservationLayout, Sensors
 from .responses import N_OUTPUTS, OUTPUTS, ResponseHistory
-from .simulation import DT, N_SUB, Simulator, uncontrolled_response
+from .running_criteria import N_ACC, accumulate_lanes, criteria_from_running, normaliser
+from .simulation import DT, N_SUB, Simulator, uncontrolled_peaks
 
+_TRUE = np.ones(1, dtype=np.bool_)
+_FALSE = np.zeros(1, dtype=np.bool_)
 DEFAULT_REWARD_WEIGHTS = {"J1": 1 / 7, "J2": 1 / 7, "J3": 1 / 7, "J4": 1 / 7, "J5": 1 / 7,
                           "J6": 0.0, "J7": 1 / 7, "J8": 1 / 7, "J9": 0.0}
 
@@ -142,10 +145,13 @@ class MRBaseIsolationEnv(gym.Env):
         self.record, self.orientation, self.intensity = record, orientation, float(intensity)
         ground = np.ascontiguousarray(record.components(orientation, self.intensity, DT))
         self._ground = ground
-        unc = uncontrolled_response(self.building, ground, n_sub=self.config["n_sub"],
-                                    cache_key=(record.label, record.source, orientation, self.intensity))
-        self._unc = response_peaks(unc)
-        self._input_scale = self._unc.input_energy
+        self._unc = uncontrolled_peaks(self.building, [ground],
+                                       [(record.label, record.source, orientation, self.intensity)],
+                                       n_sub=self.config["n_sub"])[0]
+        self._norm = normaliser(self._unc)[None, :]
+        self._acc = np.zeros((1, N_ACC))
+        self._terms = np.zeros((1, len(TERM_NAMES)))
+        self._reward = np.zeros(1)
         n = ground.shape[0]
         self._y = np.zeros((n, N_OUTPUTS))
         self._volt = np.zeros((n, N_DEVICES))
@@ -153,9 +159,11 @@ class MRBaseIsolationEnv(gym.Env):
         self._k = 0
         self.simulator.reset()
         self.sensors.reset()
-        y0 = self.simulator.outputs()[0]
-        self._y[0] = y0
-        obs = self.sensors.measure(y0, ground[0], self.simulator.u[0], self.np_random)
+        y0 = self.simulator.outputs()
+        self._y[0] = y0[0]
+        accumulate_lanes(y0, ground[0:1], _TRUE, _TRUE, self._acc, self._norm, self._weights, DT,
+                         self._terms, self._reward)
+        obs = self.sensors.measure(y0[0], ground[0], self.simulator.u[0], self.np_random)
         return obs, self._info(np.zeros(len(TERM_NAMES)))
 
     def step(self, action):
@@ -175,14 +183,17 @@ class MRBaseIsolationEnv(gym.Env):
         self._cmd[k] = cmd[0]
         self.simulator.step(cmd, g[k:k + 1], g[k + 1:k + 2])
         self._k = k = k + 1
-        y = self.simulator.outputs()[0]
+        yb = self.simulator.outputs()
+        y = yb[0]
         if not np.isfinite(y).all():
             self.simulator.check_finite()
             raise FloatingPointError(f"non-finite response at t = {k * DT:.3f} s on {self.record.label}")
         self._y[k] = y
         self._volt[k] = self.simulator.u[0]
-        terms = instantaneous_terms(y, self._unc, DT, self._input_scale)
-        reward = -float(self._weights @ terms)
+        accumulate_lanes(yb, g[k:k + 1], _FALSE, _TRUE, self._acc, self._norm, self._weights, DT,
+                         self._terms, self._reward)
+        terms = self._terms[0]
+        reward = float(self._reward[0])
         obs = self.sensors.measure(y, g[k], self.simulator.u[0], self.np_random)
         limit = self.config["stroke_limit"]
         iso = y[OUTPUTS["iso"]]
@@ -212,7 +223,7 @@ class MRBaseIsolationEnv(gym.Env):
 
     def episode_criteria(self) -> dict[str, float]:
         """J1–J9 of the episode so far against the uncontrolled response (SPEC §6)."""
-        return criteria(self.history(), self._unc)
+        return criteria_from_running(self._acc[0], self._unc)
 
     # -- rendering -------------------------------------------------------------
     def render(self):

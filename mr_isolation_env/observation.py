@@ -23,7 +23,6 @@ an integer number of control steps (the controller sees y(t − delay·dt)).
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +100,13 @@ class ObservationLayout:
 
 
 class Sensors:
-    """Turns response samples into observations: scaling, noise, delay (SPEC §7)."""
+    """Turns response samples into observations: scaling, noise, delay (SPEC §7).
+
+    Works on one sample (n,) or a batch (L, n). With a delay of D steps, a ring buffer
+    of the last D + 1 scaled measurements is kept per lane; a lane that restarts (all
+    lanes after :meth:`reset`, or those flagged in ``restart``) sees its first sample
+    until D newer ones exist.
+    """
 
     def __init__(self, layout: ObservationLayout | None = None, noise: float = 0.0,
                  delay_steps: int = 0) -> None:
@@ -113,18 +118,26 @@ class Sensors:
         self.noise = float(noise)
         self.delay_steps = int(delay_steps)
         self._inv_scale = 1.0 / self.layout.scale
-        self._buffer: deque[np.ndarray] = deque(maxlen=self.delay_steps + 1)
+        self._buf: np.ndarray | None = None
+        self._i = 0
 
     def reset(self) -> None:
-        self._buffer.clear()
+        self._buf = None
 
     def measure(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray,
-                rng: np.random.Generator | None = None) -> np.ndarray:
+                rng: np.random.Generator | None = None,
+                restart: np.ndarray | None = None) -> np.ndarray:
         """Scaled observation (float32) of the current sample(s)."""
         obs = self.layout.raw(y, ground, voltage) * self._inv_scale
         if self.delay_steps:
-            self._buffer.append(obs)
-            obs = self._buffer[0]  # before the buffer fills, the earliest (rest) sample
+            if self._buf is None or self._buf.shape[1:] != obs.shape:
+                self._buf = np.repeat(obs[None], self.delay_steps + 1, axis=0)
+                self._i = 0
+            elif restart is not None and np.any(restart):
+                self._buf[:, restart] = obs[restart]
+            self._buf[self._i] = obs
+            self._i = (self._i + 1) % (self.delay_steps + 1)
+            obs = self._buf[self._i].copy()  # the oldest of the last D + 1
         if self.noise > 0.0:
             if rng is None:
                 raise ValueError("sensor noise needs an RNG")

@@ -260,7 +260,7 @@ _UNCONTROLLED_CACHE: OrderedDict = OrderedDict()
 
 def uncontrolled_response(model: BuildingModel, ground: np.ndarray, *, dt: float = DT,
                           n_sub: int = N_SUB, cache_key: object = None) -> ResponseHistory:
-    """The no-device response to ``ground``, simulated once and cached (LRU, 64 entries).
+    """The no-device response to ``ground``, simulated once and cached (LRU, 8 histories).
 
     ``cache_key`` identifies the excitation (e.g. record, orientation, intensity); by
     default the ground array's bytes are hashed.
@@ -275,8 +275,34 @@ def uncontrolled_response(model: BuildingModel, ground: np.ndarray, *, dt: float
     if hit is None:
         hit = simulate(unc, ground, None, dt=dt, n_sub=n_sub, label="uncontrolled")
         _UNCONTROLLED_CACHE[key] = hit
-        if len(_UNCONTROLLED_CACHE) > 64:
+        if len(_UNCONTROLLED_CACHE) > 8:
             _UNCONTROLLED_CACHE.popitem(last=False)
     else:
         _UNCONTROLLED_CACHE.move_to_end(key)
     return hit
+
+
+_PEAKS_CACHE: OrderedDict = OrderedDict()
+
+
+def uncontrolled_peaks(model: BuildingModel, grounds: list[np.ndarray], cache_keys: list,
+                       *, dt: float = DT, n_sub: int = N_SUB) -> list:
+    """Peaks of the no-device response for several excitations (LRU cache of 4096 entries).
+
+    Missing ones are simulated together, one lane each. ``cache_keys`` identify the
+    excitations (e.g. (record label, source, orientation, intensity)).
+    """
+    from .criteria import response_peaks
+
+    unc = model.uncontrolled() if model.with_devices else model
+    keys = [(unc.key, k, dt, n_sub) for k in cache_keys]
+    missing = [i for i, k in enumerate(keys) if k not in _PEAKS_CACHE]
+    if missing:
+        todo = list(dict.fromkeys(keys[i] for i in missing))
+        first = {k: next(i for i in missing if keys[i] == k) for k in todo}
+        hist = simulate_batch(unc, [grounds[first[k]] for k in todo], None, dt=dt, n_sub=n_sub)
+        for k, h in zip(todo, hist):
+            _PEAKS_CACHE[k] = response_peaks(h)
+        while len(_PEAKS_CACHE) > 4096:
+            _PEAKS_CACHE.popitem(last=False)
+    return [_PEAKS_CACHE[k] for k in keys]

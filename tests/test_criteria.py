@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mr_isolation_env.criteria import criteria, instantaneous_terms, response_peaks
+from mr_isolation_env.criteria import criteria, response_peaks
 from mr_isolation_env.model import BuildingModel
 from mr_isolation_env.simulation import DT, simulate, uncontrolled_response
 
@@ -45,15 +45,55 @@ def test_devices_take_a_large_share_of_input_energy(elcentro):
     assert 0.3 < p.device_energy / p.input_energy < 1.0
 
 
-def test_instantaneous_terms_match_peaks(elcentro):
+def test_running_criteria_equal_history_criteria(elcentro):
+    """The env's step-by-step accumulators give the J of the stored history, and the
+    reward terms peak at exactly 1 for the uncontrolled building normalised by itself."""
+    from mr_isolation_env.running_criteria import (
+        N_ACC, accumulate_lanes, criteria_from_running, normaliser, peaks_from_running)
+
     m = BuildingModel()
     unc = uncontrolled_response(m, elcentro)
     u = response_peaks(unc)
-    terms = np.array([instantaneous_terms(y, u, DT, u.input_energy) for y in unc.y])
-    # the uncontrolled response normalised by itself peaks at exactly 1 for J1–J5
-    np.testing.assert_allclose(terms[:, :5].max(axis=0), 1.0, rtol=1e-12)
-    # the squared terms average to the squared RMS ratio of the dominant point/floor
-    assert terms[:, 6].mean() >= 1.0 - 1e-9
+    h = simulate(m, elcentro, lambda obs: np.full(16, 0.5))
+    for hist in (unc, h):
+        acc = np.zeros((1, N_ACC))
+        terms = np.zeros((1, 9))
+        reward = np.zeros(1)
+        weights = np.ones(9) / 9
+        norm = normaliser(u)[None]
+        T = []
+        for k in range(hist.y.shape[0]):
+            first = np.array([k == 0])
+            accumulate_lanes(hist.y[k:k + 1], hist.ground[k:k + 1], first, np.ones(1, bool), acc,
+                             norm, weights, DT, terms, reward)
+            T.append(terms[0].copy())
+            assert reward[0] == pytest.approx(-terms[0].mean(), rel=1e-12)
+        p_run, p_hist = peaks_from_running(acc[0]), response_peaks(hist)
+        for f in p_hist.__dataclass_fields__:
+            assert getattr(p_run, f) == pytest.approx(getattr(p_hist, f), rel=1e-10, abs=1e-12), f
+        J = criteria_from_running(acc[0], u)
+        assert J == pytest.approx(criteria(hist, u), rel=1e-10)
+    T = np.array(T)
+    assert T[:, 5].max() > 0  # device force term
+    # Σ_t q9 = device energy / uncontrolled input energy (trapezoid vs rectangle sum)
+    assert T[:, 8].sum() == pytest.approx(p_run.device_energy / u.input_energy, rel=0.01)
+
+
+def test_uncontrolled_terms_peak_at_one(elcentro):
+    from mr_isolation_env.running_criteria import N_ACC, accumulate_lanes, normaliser
+
+    m = BuildingModel()
+    unc = uncontrolled_response(m, elcentro)
+    u = response_peaks(unc)
+    n = unc.y.shape[0]
+    acc, terms, reward = np.zeros((1, N_ACC)), np.zeros((1, 9)), np.zeros(1)
+    T = np.zeros((n, 9))
+    for k in range(n):
+        accumulate_lanes(unc.y[k:k + 1], unc.ground[k:k + 1], np.array([k == 0]), np.ones(1, bool),
+                         acc, normaliser(u)[None], np.ones(9), DT, terms, reward)
+        T[k] = terms[0]
+    np.testing.assert_allclose(T[:, :5].max(axis=0), 1.0, rtol=1e-12)
+    assert T[:, 6].mean() >= 1.0 - 1e-9  # ≥ the dominant point's mean square ratio (= 1)
 
 
 def test_zero_excitation_is_rejected():
