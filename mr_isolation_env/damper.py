@@ -139,23 +139,50 @@ def _dw_dd(w, s, rho, sig, n):
 SAT_TOL = 1e-12
 
 
+#: strokes with ρ|Δd| up to this (and |w| ≥ TAYLOR_MIN_W) use a 3rd-order Taylor step
+X_TAYLOR = 0.01
+TAYLOR_MIN_W = 0.1
+
+
 @njit(cache=True)
 def advance_w_params(w, dd, rho, sig, n, w_step):
     """Integrate w over a stroke ``dd`` (m) with parameters ρ (1/m), σ, n held.
 
-    Classical RK4 in m = ceil(ρ|Δd| / w_step) equal sub-steps, clipped to [−1, 1];
-    a stroke in the direction w is already saturated in (|w| ≥ 1 − SAT_TOL) leaves w
-    unchanged (dw/dd < n·SAT_TOL·ρ there).
+    Classical RK4 in m = ceil(ρ|Δd| / w_step) equal sub-steps, clipped to [−1, 1].
+    Shortcuts, both far below the RK4 error: a stroke in the direction w is already
+    saturated in (|w| ≥ 1 − SAT_TOL) leaves w unchanged; a short stroke (ρ|Δd| ≤ X_TAYLOR)
+    away from w = 0 (where |w|^n is not smooth) takes one third-order Taylor step,
+    local error ~ (ρ|Δd|)⁴/24 ≤ 4e-10.
     """
+    aw = abs(w)
+    return advance_w_from(w, aw**n if aw > 0.0 else 0.0, dd, rho, sig, n, w_step)
+
+
+@njit(cache=True)
+def advance_w_from(w, awn, dd, rho, sig, n, w_step):
+    """:func:`advance_w_params` with |w|^n already known (``awn``)."""
     if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
         return w
     s = 1.0 if dd > 0.0 else -1.0
-    m = int(np.ceil(rho * abs(dd) / w_step))
+    x = rho * abs(dd)
+    aw = abs(w)
+    sw = 1.0 if w > 0.0 else (-1.0 if w < 0.0 else 0.0)
+    if x <= X_TAYLOR and aw >= TAYLOR_MIN_W:
+        c = -1.0 if s * sw > 0.0 else 2.0 * sig - 1.0  # dw/dd = ρ (1 + c |w|^n) on this branch
+        g = 1.0 + c * awn
+        g1 = c * n * awn / aw * sw
+        g2 = c * n * (n - 1.0) * awn / (aw * aw)
+        hr = dd * rho
+        w = w + hr * g + 0.5 * hr * hr * g * g1 + hr * hr * hr / 6.0 * (g * g1 * g1 + g * g * g2)
+        return min(1.0, max(-1.0, w))
+    m = int(np.ceil(x / w_step))
     if m < 1:
         m = 1
     hs = dd / m  # signed stroke per sub-step (m)
-    for _ in range(m):
-        k1 = _dw_dd(w, s, rho, sig, n)
+    k1 = rho * (1.0 - sig * s * sw * awn + (sig - 1.0) * awn)  # dw/dd at w from the known |w|^n
+    for i in range(m):
+        if i > 0:
+            k1 = _dw_dd(w, s, rho, sig, n)
         k2 = _dw_dd(w + 0.5 * hs * k1, s, rho, sig, n)
         k3 = _dw_dd(w + 0.5 * hs * k2, s, rho, sig, n)
         k4 = _dw_dd(w + hs * k3, s, rho, sig, n)
@@ -170,10 +197,18 @@ def advance_w_params(w, dd, rho, sig, n, w_step):
 @njit(cache=True)
 def predict_w(w, dd, rho, sig, n):
     """One explicit Euler step of w over ``dd`` (the predictor's estimate), clipped."""
-    if dd == 0.0:
+    aw = abs(w)
+    return predict_w_from(w, aw**n if aw > 0.0 else 0.0, dd, rho, sig)
+
+
+@njit(cache=True)
+def predict_w_from(w, awn, dd, rho, sig):
+    """:func:`predict_w` with |w|^n already known (``awn``); saturated strokes keep w."""
+    if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
         return w
     s = 1.0 if dd > 0.0 else -1.0
-    w = w + dd * _dw_dd(w, s, rho, sig, n)
+    sw = 1.0 if w > 0.0 else (-1.0 if w < 0.0 else 0.0)
+    w = w + dd * rho * (1.0 - sig * s * sw * awn + (sig - 1.0) * awn)
     return min(1.0, max(-1.0, w))
 
 

@@ -23,6 +23,7 @@ Default weights (:data:`DEFAULT_REWARD_WEIGHTS`): 1/7 on J1–J5, J7, J8 and 0 o
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -34,9 +35,9 @@ from .criteria import J_NAMES, TERM_NAMES
 from .damper import DEFAULT_ETA, DamperParameters
 from .ground_motions import ORIENTATIONS, get_record, load_suite
 from .model import N_DEVICES, BuildingModel, ControlModel
-from .observation import OBS_BOUND, ObservationLayout, Sensors
+from .observation import OBS_BOUND, ObservationLayout, Sensors, source_index
 from .responses import N_OUTPUTS, OUTPUTS, ResponseHistory
-from .running_criteria import N_ACC, accumulate_lanes, criteria_from_running, normaliser
+from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
 from .simulation import DT, N_SUB, Simulator, uncontrolled_peaks
 
 _TRUE = np.ones(1, dtype=np.bool_)
@@ -94,6 +95,9 @@ class MRBaseIsolationEnv(gym.Env):
         self.sensors = Sensors(ObservationLayout(tuple(cfg["observation"])), cfg["sensor_noise"],
                                cfg["measurement_delay"])
         self.observation_layout = self.sensors.layout
+        self._obs_src = source_index(self.observation_layout)
+        self._inv_scale = 1.0 / self.observation_layout.scale
+        self._obs = np.zeros((1, self.observation_layout.size))
         w = cfg["reward_weights"]
         unknown = set(w) - set(J_NAMES)
         if unknown:
@@ -161,10 +165,21 @@ class MRBaseIsolationEnv(gym.Env):
         self.sensors.reset()
         y0 = self.simulator.outputs()
         self._y[0] = y0[0]
-        accumulate_lanes(y0, ground[0:1], _TRUE, _TRUE, self._acc, self._norm, self._weights, DT,
-                         self._terms, self._reward)
-        obs = self.sensors.measure(y0[0], ground[0], self.simulator.u[0], self.np_random)
+        obs = self._observe(y0, 0, _TRUE)
         return obs, self._info(np.zeros(len(TERM_NAMES)))
+
+    def _observe(self, yb: np.ndarray, k: int, first: np.ndarray) -> np.ndarray:
+        """Fold sample k into the running criteria and build the observation (compiled)."""
+        g = self._ground[k:k + 1]
+        bad = observe_lanes(yb, g, self.simulator.u, first, _TRUE, self._acc, self._norm,
+                            self._weights, DT, self._terms, self._reward, self._obs_src,
+                            self._inv_scale, OBS_BOUND, self._obs)
+        if bad:
+            self.simulator.check_finite()
+            raise FloatingPointError(f"non-finite response at t = {k * DT:.3f} s on {self.record.label}")
+        if self.sensors.passthrough:
+            return self._obs[0].astype(np.float32)
+        return self.sensors.postprocess(self._obs[0].copy(), self.np_random)
 
     def step(self, action):
         if self._ground is None:
@@ -174,30 +189,24 @@ class MRBaseIsolationEnv(gym.Env):
         a = np.asarray(action, dtype=float)
         if a.shape != (N_DEVICES,):
             raise ValueError(f"action must have shape ({N_DEVICES},), got {a.shape}")
-        finite = np.isfinite(a)
-        if not finite.all():
-            raise ValueError(f"action has non-finite values at indices {np.flatnonzero(~finite).tolist()}")
-        cmd = np.clip(a, 0.0, 1.0).reshape(1, N_DEVICES)
+        if not math.isfinite(a.sum()):
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            if bad:
+                raise ValueError(f"action has non-finite values at indices {bad}")
         k = self._k
+        cmd = self._cmd[k:k + 1]
+        np.minimum(np.maximum(a, 0.0), 1.0, out=cmd[0])
         g = self._ground
-        self._cmd[k] = cmd[0]
         self.simulator.step(cmd, g[k:k + 1], g[k + 1:k + 2])
         self._k = k = k + 1
         yb = self.simulator.outputs()
-        y = yb[0]
-        if not np.isfinite(y).all():
-            self.simulator.check_finite()
-            raise FloatingPointError(f"non-finite response at t = {k * DT:.3f} s on {self.record.label}")
-        self._y[k] = y
+        self._y[k] = yb[0]
         self._volt[k] = self.simulator.u[0]
-        accumulate_lanes(yb, g[k:k + 1], _FALSE, _TRUE, self._acc, self._norm, self._weights, DT,
-                         self._terms, self._reward)
+        obs = self._observe(yb, k, _FALSE)
         terms = self._terms[0]
         reward = float(self._reward[0])
-        obs = self.sensors.measure(y, g[k], self.simulator.u[0], self.np_random)
         limit = self.config["stroke_limit"]
-        iso = y[OUTPUTS["iso"]]
-        terminated = bool(limit is not None and np.hypot(iso[:8], iso[8:]).max() > limit)
+        terminated = bool(limit is not None and terms[2] * self._norm[0, 2] > limit)
         truncated = (k == g.shape[0] - 1) and not terminated
         info = self._info(terms)
         if terminated or truncated:

@@ -1,8 +1,8 @@
 """Evaluation harness: J1–J9 of policies over a suite of records (SPEC §6; thesis Tables 5.1/5.2).
 
 :func:`evaluate` takes policy *factories* (env -> policy), never names — the CLI resolves
-names. Every (record, orientation) case is one lane of a batched simulation, so each
-policy is one pass over the longest record. The uncontrolled building (no devices) is
+names. Every (policy, record, orientation) is one lane of one batched simulation, so the
+whole table is one pass over the longest record (plus one for the uncontrolled building). The uncontrolled building (no devices) is
 simulated once per case and normalises every J.
 """
 
@@ -62,18 +62,28 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
     grounds = [np.ascontiguousarray(r.components(o, intensity)) for r, o in cases]
     unc = simulate_batch(env.building.uncontrolled(), grounds, None, n_sub=n_sub, progress=progress)
     unc_peaks = [response_peaks(h) for h in unc]
-    rows = []
-    for name, factory in policies.items():
-        policy = factory(env)
+    names = list(policies)
+    n = len(grounds)
+    acts = []
+    for name in names:
+        policy = policies[name](env)
         if hasattr(policy, "reset"):
             try:
-                policy.reset(len(grounds))
+                policy.reset(n)
             except TypeError:
                 policy.reset()
-        act = policy.act if hasattr(policy, "act") else policy
-        hist = simulate_batch(env.building, grounds, act, sensors=env.sensors, n_sub=n_sub,
-                              progress=progress)
-        for (rec, o), h, u in zip(cases, hist, unc_peaks):
+        acts.append(policy.act if hasattr(policy, "act") else policy)
+
+    def all_policies(obs: np.ndarray) -> np.ndarray:
+        # lanes are policy-major: lanes [i·n, (i+1)·n) belong to policy i
+        return np.concatenate([np.asarray(act(obs[i * n:(i + 1) * n]), dtype=float).reshape(n, 16)
+                               for i, act in enumerate(acts)])
+
+    hist = simulate_batch(env.building, grounds * len(names), all_policies, sensors=env.sensors,
+                          n_sub=n_sub, progress=progress) if names else []
+    rows = []
+    for i, name in enumerate(names):
+        for (rec, o), h, u in zip(cases, hist[i * n:(i + 1) * n], unc_peaks):
             J = criteria(h, u)
             rows.append({"record": rec.name, "orientation": o, "policy": name,
                          "stand_in": bool(rec.stand_in), **J, "label": rec.label})
@@ -88,7 +98,7 @@ def progress_total(suite: str = "benchmark", records_dir=None, records=None,
     """Number of steps :func:`evaluate` reports to ``progress`` (for a progress bar)."""
     cases = _cases(suite, records_dir, records, orientations)
     n_max = max(len(r.components(o)) for r, o in cases)
-    return (n_policies + 1) * (n_max - 1)
+    return 2 * (n_max - 1) if n_policies else n_max - 1
 
 
 # ---------------------------------------------------------------------------

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .damper import _kw, _kxd, _n, _rho, _sigma, advance_w_params, predict_w
-from .kernel import N_DEV, lag
+from .damper import _kw, _kxd, _n, _rho, _sigma, predict_w_from
+from .kernel import N_DEV, corrected_w, lag, start_power
 
 
 @dataclass(frozen=True)
@@ -65,11 +65,11 @@ def _base_states(Vb, q, out):
 
 
 def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, Gf, Vb, Gfb,
-                     P, p, decay, decay_half, n_sub, has_devices, w_step):
+                      P, p, decay, decay_step_half, n_sub, has_devices, w_step):
     """Advance every active lane one control step, in place (same scheme as kernel.step_lanes).
 
     q (L,27) complex modal state; zb (L,6) base states; w, u, r (L,16);
-    cache (L,16,7): [u_mid, ρ, σ, n, u_end, κ_ẋ, κ_w] of the last evaluated voltages.
+    cache (L,16,7): [u at the step's midpoint, ρ, σ, n, u at the sub-step's end, κ_ẋ, κ_w].
     """
     L = q.shape[0]
     nm = q.shape[1]
@@ -84,6 +84,16 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
         d1 = np.empty(N_DEV)
         dv1 = np.empty(N_DEV)
         rp = np.empty(N_DEV)
+        awn = np.empty(N_DEV)
+        if has_devices:
+            for k in range(N_DEV):
+                c = cache[l, k]
+                um = lag(u[l, k], cmd[l, k], decay_step_half)
+                if um != c[0]:
+                    c[0] = um
+                    c[1] = _rho(um, p)
+                    c[2] = _sigma(um, p)
+                    c[3] = _n(um, p)
         for j in range(n_sub):
             frac = (j + 0.5) / n_sub
             agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
@@ -94,13 +104,7 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
             if has_devices:
                 for k in range(N_DEV):
                     c = cache[l, k]
-                    um = lag(u[l, k], cmd[l, k], decay_half)
                     ue = lag(u[l, k], cmd[l, k], decay)
-                    if um != c[0]:
-                        c[0] = um
-                        c[1] = _rho(um, p)
-                        c[2] = _sigma(um, p)
-                        c[3] = _n(um, p)
                     if ue != c[4]:
                         c[4] = ue
                         c[5] = _kxd(ue, p)
@@ -117,7 +121,9 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
                     c = cache[l, k]
                     d1[k] = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
                     dv1[k] = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
-                    wp = predict_w(w[l, k], d1[k] - d0[k], c[1], c[2], c[3])
+                    awn[k] = start_power(w[l, k], d1[k] - d0[k], c[3])
+                    wp = w[l, k] if awn[k] < 0.0 else predict_w_from(w[l, k], awn[k], d1[k] - d0[k],
+                                                                     c[1], c[2])
                     rp[k] = p[0] * d1[k] + c[5] * dv1[k] + c[6] * wp
                 for k in range(N_DEV):
                     for i in range(3):
@@ -131,7 +137,7 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
                     c = cache[l, k]
                     d1k = P[k, 0] * zb[l, 0] + P[k, 1] * zb[l, 1] + P[k, 2] * zb[l, 2]
                     dv1k = P[k, 0] * zb[l, 3] + P[k, 1] * zb[l, 4] + P[k, 2] * zb[l, 5]
-                    w[l, k] = advance_w_params(w[l, k], d1k - d0[k], c[1], c[2], c[3], w_step)
+                    w[l, k] = corrected_w(w[l, k], awn[k], d1k - d0[k], c[1], c[2], c[3], w_step)
                     r[l, k] = p[0] * d1k + c[5] * dv1k + c[6] * w[l, k]
                     u[l, k] = c[4]
 

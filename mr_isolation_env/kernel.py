@@ -9,8 +9,12 @@ One control step of ``dt`` is ``n_sub`` sub-steps of h = dt/n_sub. In each sub-s
    from one Euler step of w over the predicted stroke (Heun's predictor);
 3. corrector: the full state with the device force held at the average of the start and
    predicted end forces; w advanced over the corrected stroke by displacement-domain RK4
-   (:func:`damper.advance_w_params`, ρ|Δd| ≤ w_step per RK4 step) at the mid-step
-   voltage, and the end force evaluated at the end voltage.
+   (:func:`damper.advance_w_params`, ρ|Δd| ≤ w_step per RK4 step), and the end force
+   evaluated at the sub-step's end voltage.
+
+The shape parameters of w (ρ, σ, n, which vary by < 1 % over the whole voltage range) are
+evaluated once per control step at the lagged voltage of the step's midpoint; κ_ẋ and κ_w
+at every sub-step's end voltage.
 
 The linear part uses the exact ZOH matrices (Φ, Γ_g, Γ_f) of the sub-step as dense
 54×54 products. :mod:`.fast_kernel` computes the same scheme in modal coordinates;
@@ -22,7 +26,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .damper import _kw, _kxd, _n, _rho, _sigma, advance_w_params, predict_w
+from .damper import (
+    SAT_TOL,
+    _kw,
+    _kxd,
+    _n,
+    _rho,
+    _sigma,
+    advance_w_from,
+    advance_w_params,
+    predict_w_from,
+)
 
 #: a lagged voltage this close to its command is set equal to it (normalised units)
 U_SNAP = 1e-10
@@ -38,25 +52,45 @@ def lag(u, vc, decay):
     return x
 
 
+@njit(cache=True, inline="always")
+def start_power(w, dd, n):
+    """|w|^n for a stroke dd, or −1 when w is saturated in dd's direction (not needed)."""
+    if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
+        return -1.0
+    aw = abs(w)
+    return aw**n if aw > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def corrected_w(w, awn, dd, rho, sig, n, w_step):
+    """The corrector's w, reusing the predictor's |w|^n when it was computed."""
+    if awn < 0.0:
+        return advance_w_params(w, dd, rho, sig, n, w_step)
+    return advance_w_from(w, awn, dd, rho, sig, n, w_step)
+
+
 @njit(cache=True)
-def predicted_forces(w, r, d0, d1, dv1, um, ue, p, out):
-    """Heun predictor: end forces r_pred (kN) from one Euler step of w (mid-step voltage um)."""
+def predicted_forces(w, r, d0, d1, dv1, um, ue, p, awn, out):
+    """Heun predictor: end forces r_pred (kN) from one Euler step of w (step-mid voltage um)."""
     for k in range(N_DEV):
-        wp = predict_w(w[k], d1[k] - d0[k], _rho(um[k], p), _sigma(um[k], p), _n(um[k], p))
+        n = _n(um[k], p)
+        awn[k] = start_power(w[k], d1[k] - d0[k], n)
+        wp = w[k] if awn[k] < 0.0 else predict_w_from(w[k], awn[k], d1[k] - d0[k], _rho(um[k], p),
+                                                       _sigma(um[k], p))
         out[k] = p[0] * d1[k] + _kxd(ue[k], p) * dv1[k] + _kw(ue[k], p) * wp
 
 
 @njit(cache=True)
-def corrected_devices(w, r, d0, d1, dv1, um, ue, p, w_step):
-    """Corrector: advance w over the corrected stroke, end resisting force, in place."""
+def corrected_devices(w, r, d0, d1, dv1, um, ue, p, awn, w_step):
+    """Corrector: advance w over the corrected stroke (step-mid voltage um), end force at ue."""
     for k in range(N_DEV):
-        w[k] = advance_w_params(w[k], d1[k] - d0[k], _rho(um[k], p), _sigma(um[k], p),
-                                _n(um[k], p), w_step)
+        w[k] = corrected_w(w[k], awn[k], d1[k] - d0[k], _rho(um[k], p), _sigma(um[k], p),
+                           _n(um[k], p), w_step)
         r[k] = p[0] * d1[k] + _kxd(ue[k], p) * dv1[k] + _kw(ue[k], p) * w[k]
 
 
 @njit(cache=True)
-def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, decay_half,
+def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, decay_step_half,
                n_sub, has_devices, w_step):
     """Advance every active lane by one control step, in place.
 
@@ -76,9 +110,12 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
     rp = np.empty(N_DEV)
     um = np.empty(N_DEV)
     ue = np.empty(N_DEV)
+    awn = np.empty(N_DEV)
     for l in range(L):
         if not active[l]:
             continue
+        for k in range(N_DEV):
+            um[k] = lag(u[l, k], cmd[l, k], decay_step_half)
         for j in range(n_sub):
             frac = (j + 0.5) / n_sub
             agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
@@ -88,7 +125,6 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
                 df[i] = 0.0
             if has_devices:
                 for k in range(N_DEV):
-                    um[k] = lag(u[l, k], cmd[l, k], decay_half)
                     ue[k] = lag(u[l, k], cmd[l, k], decay)
                     d0[k] = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
                     for i in range(3):
@@ -104,7 +140,7 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
                 for k in range(N_DEV):
                     d1[k] = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
                     dv1[k] = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
-                predicted_forces(w[l], r[l], d0, d1, dv1, um, ue, p, rp)
+                predicted_forces(w[l], r[l], d0, d1, dv1, um, ue, p, awn, rp)
                 for k in range(N_DEV):
                     for i in range(3):
                         df[i] -= P[k, i] * 0.5 * (rp[k] - r[l, k])
@@ -121,7 +157,7 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
                 for k in range(N_DEV):
                     d1[k] = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
                     dv1[k] = P[k, 0] * z[l, 51] + P[k, 1] * z[l, 52] + P[k, 2] * z[l, 53]
-                corrected_devices(w[l], r[l], d0, d1, dv1, um, ue, p, w_step)
+                corrected_devices(w[l], r[l], d0, d1, dv1, um, ue, p, awn, w_step)
                 for k in range(N_DEV):
                     u[l, k] = ue[k]
 

@@ -124,11 +124,21 @@ class Sensors:
     def reset(self) -> None:
         self._buf = None
 
+    @property
+    def passthrough(self) -> bool:
+        """True when there is neither noise nor delay (observation = scaled measurement)."""
+        return self.noise == 0.0 and self.delay_steps == 0
+
     def measure(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray,
                 rng: np.random.Generator | None = None,
                 restart: np.ndarray | None = None) -> np.ndarray:
         """Scaled observation (float32) of the current sample(s)."""
         obs = self.layout.raw(y, ground, voltage) * self._inv_scale
+        return self.postprocess(obs, rng, restart)
+
+    def postprocess(self, obs: np.ndarray, rng: np.random.Generator | None = None,
+                    restart: np.ndarray | None = None) -> np.ndarray:
+        """Delay and noise applied to scaled measurements; clipped, float32."""
         if self.delay_steps:
             if self._buf is None or self._buf.shape[1:] != obs.shape:
                 self._buf = np.repeat(obs[None], self.delay_steps + 1, axis=0)
@@ -143,3 +153,23 @@ class Sensors:
                 raise ValueError("sensor noise needs an RNG")
             obs = obs + self.noise * rng.standard_normal(obs.shape)
         return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+
+
+def source_index(layout: ObservationLayout) -> np.ndarray:
+    """Where each observation element comes from, for the compiled observer:
+    ``i ≥ 0`` response-sample index; ``−1−j`` ground component j; ``−10−k`` voltage k."""
+    src = []
+    for f in layout.fields:
+        if f == "base_disp":
+            src += list(range(OUTPUTS["base"].start, OUTPUTS["base"].start + 3))
+        elif f == "base_vel":
+            src += list(range(OUTPUTS["base"].start + 3, OUTPUTS["base"].stop))
+        elif f == "floor_acc":
+            src += list(range(OUTPUTS["acc"].start, OUTPUTS["acc"].stop))
+        elif f == "ground_acc":
+            src += [-1, -2]
+        elif f == "voltage":
+            src += [-10 - k for k in range(16)]
+        else:
+            src += list(range(OUTPUTS[f].start, OUTPUTS[f].stop))
+    return np.array(src, dtype=np.int64)

@@ -141,3 +141,29 @@ def criteria_from_running(a: np.ndarray, uncontrolled: ResponsePeaks) -> dict[st
 
 
 assert len(J_NAMES) == 9
+
+
+@njit(cache=True)
+def observe_lanes(y, ag, u, first, active, acc, norm, weights, dt, terms, reward,
+                  src, inv_scale, bound, obs):
+    """accumulate_lanes, then the scaled, clipped observation of every lane (see
+    :func:`.observation.source_index`); returns True if any sample is non-finite."""
+    accumulate_lanes(y, ag, first, active, acc, norm, weights, dt, terms, reward)
+    bad = False
+    for l in range(y.shape[0]):
+        for i in range(src.shape[0]):
+            s = src[i]
+            if s >= 0:
+                v = y[l, s]
+            elif s > -10:
+                v = ag[l, -1 - s]
+            else:
+                v = u[l, -10 - s]
+            v *= inv_scale[i]
+            if not np.isfinite(v):
+                bad = True
+            obs[l, i] = min(bound, max(-bound, v))
+        for i in range(y.shape[1]):
+            if not np.isfinite(y[l, i]):
+                bad = True
+    return bad

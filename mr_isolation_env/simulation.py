@@ -63,7 +63,7 @@ class Simulator:
         self._p = np.ascontiguousarray(model.damper.values, dtype=float)
         eta = model.damper.eta
         self._decay = float(np.exp(-eta * h))
-        self._decay_half = float(np.exp(-eta * h / 2))
+        self._decay_step_half = float(np.exp(-eta * self.dt / 2))
         self._Cz, self._Dr = output_maps(model)
         if self.fast:
             self._modal = _modal(model, h)
@@ -103,11 +103,11 @@ class Simulator:
             m = self._modal
             self._step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
                              ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
-                             self._decay, self._decay_half, self.n_sub, self.model.with_devices,
+                             self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
                              self.w_step)
         else:
             step_lanes(self._z, self.w, self.u, self.r, commands, ag0, ag1, act, self._Phi,
-                       self._Gg, self._Gf, self._P, self._p, self._decay, self._decay_half,
+                       self._Gg, self._Gf, self._P, self._p, self._decay, self._decay_step_half,
                        self.n_sub, self.model.with_devices, self.w_step)
 
     def outputs(self) -> np.ndarray:

@@ -169,7 +169,8 @@ def check_plastic_fit(residual: np.ndarray, kappa_w: float, what: str,
     if rms > tol * kappa_w:
         raise ValueError(f"{what}: the plastic branch is not a straight line (RMS residual "
                          f"{rms:.3g} kN = {rms / kappa_w:.1%} of κ_w); the amplitude is too small "
-                         "to reach the plastic branch w̄ ≈ ±1")
+                         "to reach the plastic branch w̄ ≈ ±1, or the measurement noise is too "
+                         "large")
 
 
 def average_inclination(displacement, velocity, force, *, margin: float = PLASTIC_MARGIN,

@@ -11,9 +11,9 @@ Its voltage functions have the thesis form of eq. 2.24–2.28:
 
 :data:`THESIS_TWO_TERM` holds the thesis's own fit (eq. 2.24–2.28) against the
 benchmark's black-box device. The model is simulated by :func:`simulate_two_term`,
-which integrates w in the displacement domain with sub-stepped RK4 exactly like
-the §2 model (SPEC §2), via a general kernel :func:`simulate_bouc_wen` that takes
-per-sample parameter arrays. Units: kN, m, s.
+which integrates w in the displacement domain with the §2 model's own step
+(:func:`damper.advance_w_params`, sub-stepped RK4, SPEC §2), via a general kernel
+:func:`simulate_bouc_wen` that takes per-sample parameter arrays. Units: kN, m, s.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from ..damper import W_STEP
+from ..damper import W_STEP, advance_w_params
 from ._checks import as_series, positive
 from .voltage_fit import THESIS_DECAYS, check_sweep, fit_exponential
 
@@ -78,34 +78,6 @@ THESIS_TWO_TERM = TwoTermParameters(275.47, 386.63, 0.5, 43.374, 1765.4, 824.921
 
 
 @njit(cache=True)
-def _rhs(w, s, rho, sig, n):
-    aw = abs(w)
-    awn = aw**n if aw > 0.0 else 0.0
-    sw = 1.0 if w > 0.0 else (-1.0 if w < 0.0 else 0.0)
-    return rho * (1.0 - sig * s * sw * awn + (sig - 1.0) * awn)
-
-
-#: |w| within this of 1 and moving the same way counts as saturated (as in damper.py)
-SAT_TOL = 1e-12
-
-
-@njit(cache=True)
-def _advance(w, dd, rho, sig, n, w_step):
-    if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
-        return w
-    s = 1.0 if dd > 0.0 else -1.0
-    m = max(1, int(np.ceil(rho * abs(dd) / w_step)))
-    hs = dd / m
-    for _ in range(m):
-        k1 = _rhs(w, s, rho, sig, n)
-        k2 = _rhs(w + 0.5 * hs * k1, s, rho, sig, n)
-        k3 = _rhs(w + 0.5 * hs * k2, s, rho, sig, n)
-        k4 = _rhs(w + hs * k3, s, rho, sig, n)
-        w = min(1.0, max(-1.0, w + hs * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0))
-    return w
-
-
-@njit(cache=True)
 def _run(d, dv, kx, kxd, kw, rho, sig, n, w0, w_step):
     m = d.shape[0]
     r = np.empty(m)
@@ -113,7 +85,9 @@ def _run(d, dv, kx, kxd, kw, rho, sig, n, w0, w_step):
     w[0] = w0
     r[0] = kx[0] * d[0] + kxd[0] * dv[0] + kw[0] * w0
     for k in range(1, m):
-        w[k] = _advance(w[k - 1], d[k] - d[k - 1], rho[k - 1], sig[k - 1], n[k - 1], w_step)
+        # the §2 model's own w-step (damper.advance_w_params), so both kernels agree exactly
+        w[k] = advance_w_params(w[k - 1], d[k] - d[k - 1], rho[k - 1], sig[k - 1], n[k - 1],
+                                w_step)
         r[k] = kx[k] * d[k] + kxd[k] * dv[k] + kw[k] * w[k]
     return r, w
 

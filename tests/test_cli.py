@@ -1,0 +1,218 @@
+"""The ``mr-isolation`` command line (typer), driven in-process with CliRunner."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import shutil
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from baselines import POLICY_NAMES
+from mr_isolation_env.cli import app
+
+from .conftest import BENCH_NAMES
+
+HEADER = "record,orientation,policy,stand_in,J1,J2,J3,J4,J5,J6,J7,J8,J9"
+J = [f"J{i}" for i in range(1, 10)]
+ORIENTS = ("FP-x/FN-y", "FP-y/FN-x")
+BOX = re.compile(r"[\s│╭╮╰╯─┃┏┓┗┛━]+")
+
+
+def runner() -> CliRunner:
+    """A runner whose result.stdout and result.stderr are kept apart."""
+    try:
+        return CliRunner(mix_stderr=False)  # click < 8.2
+    except TypeError:
+        return CliRunner()  # click ≥ 8.2 / typer's own: stdout and stderr are separate
+
+
+def flat(text: str) -> str:
+    """Output without whitespace and rich box characters (messages wrap in panels)."""
+    return BOX.sub("", text)
+
+
+def invoke(*args, env=None):
+    return runner().invoke(app, list(args), env=env, catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def bench_csv(records_dir):
+    """One full benchmark run on the exact structure, csv to stdout (≈ 30–40 s)."""
+    t = time.perf_counter()
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact", "--format", "csv")
+    assert res.exit_code == 0, res.output
+    return res, time.perf_counter() - t
+
+
+def test_evaluate_csv_all_cases(bench_csv):
+    res, _ = bench_csv
+    assert res.stdout.splitlines()[0] == HEADER
+    df = pd.read_csv(io.StringIO(res.stdout))  # stdout holds the csv and nothing else
+    assert len(df) == 14 * 4 == 56
+    assert list(df.columns) == HEADER.split(",")
+    assert list(dict.fromkeys(df["record"])) == list(BENCH_NAMES)
+    assert set(df["orientation"]) == set(ORIENTS)
+    assert list(dict.fromkeys(df["policy"])) == list(POLICY_NAMES)
+    cases = set(zip(df["record"], df["orientation"], df["policy"]))
+    assert len(cases) == 56
+    assert not df["stand_in"].any()
+    vals = df[J].to_numpy()
+    assert np.all(np.isfinite(vals)) and np.all(vals >= 0)
+    # the csv carries no progress-bar residue
+    assert "\x1b" not in res.stdout and "%" not in res.stdout
+
+
+def _row(df, record, orientation, policy):
+    r = df[(df.record == record) & (df.orientation == orientation) & (df.policy == policy)]
+    assert len(r) == 1
+    return r[J].to_numpy()[0]
+
+
+def test_evaluate_csv_values(bench_csv):
+    df = pd.read_csv(io.StringIO(bench_csv[0].stdout))
+    on = _row(df, "Rinaldi", "FP-x/FN-y", "passive-on")
+    np.testing.assert_allclose(on, np.array("0.978 0.990 0.458 1.027 1.150 0.354 0.270 0.953 0.847"
+                                            .split(), float), atol=0.02)
+    hier = _row(df, "Rinaldi", "FP-x/FN-y", "hierarchical")
+    np.testing.assert_allclose(hier, np.array("0.964 0.952 0.697 0.919 0.929 0.122 0.509 0.737 0.697"
+                                              .split(), float), atol=0.03)
+    ec = _row(df, "El Centro", "FP-y/FN-x", "hierarchical")
+    np.testing.assert_allclose(ec, np.array("0.678 0.655 0.416 0.878 1.302 0.351 0.231 0.925 0.851"
+                                            .split(), float), atol=0.03)
+    off = _row(df, "Newhall", "FP-x/FN-y", "passive-off")
+    np.testing.assert_allclose(off, np.array("0.954 0.944 0.847 0.968 0.964 0.046 0.764 0.812 0.411"
+                                             .split(), float), atol=0.02)
+    # physics: passive-on cuts the base displacement most, passive-off the least
+    for o in ORIENTS:
+        for rec in BENCH_NAMES:
+            j3 = {p: _row(df, rec, o, p)[2] for p in POLICY_NAMES}
+            assert j3["passive-on"] < j3["hierarchical"] < j3["passive-off"], (rec, o, j3)
+
+
+def test_evaluate_out_file_atomic(records_dir, bench_csv, tmp_path):
+    out = tmp_path / "res.csv"
+    out.write_text("stale\n" * 1000)
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact", "--format", "csv",
+                 "--policies", "passive-off", "--orientation", "FP-x/FN-y", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    assert res.stdout.strip() == ""  # the results went to the file
+    assert os.listdir(tmp_path) == ["res.csv"]  # no temp file left behind
+    text = out.read_text()
+    assert text.splitlines()[0] == HEADER and "stale" not in text
+    got = pd.read_csv(io.StringIO(text))
+    assert len(got) == 7 and set(got["policy"]) == {"passive-off"}
+    # same numbers as the full run (same cases, same simulation)
+    full = pd.read_csv(io.StringIO(bench_csv[0].stdout))
+    for _, r in got.iterrows():
+        np.testing.assert_array_equal(r[J].to_numpy(float), _row(full, r.record, r.orientation, r.policy))
+
+
+def test_evaluate_out_into_missing_folder_fails_before_simulating(records_dir, tmp_path):
+    missing = tmp_path / "no_such_folder"
+    t = time.perf_counter()
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact", "--format", "csv",
+                 "--out", str(missing / "res.csv"))
+    elapsed = time.perf_counter() - t
+    assert res.exit_code != 0
+    assert flat(str(missing)) in flat(res.output)
+    assert elapsed < 3.0, elapsed
+    assert not missing.exists()
+    assert res.stdout.strip() == ""
+
+
+def test_evaluate_unknown_policy_lists_valid(records_dir):
+    res = invoke("evaluate", "--records", str(records_dir), "--policies", "hierarchical,hierachical")
+    assert res.exit_code != 0
+    msg = flat(res.output)
+    assert "hierachical" in msg
+    for name in POLICY_NAMES:
+        assert name in msg
+
+
+def test_evaluate_records_folder_missing_a_file(records_dir, tmp_path):
+    files = sorted(p for p in records_dir.iterdir() if p.suffix == ".txt")
+    assert len(files) == 7
+    for p in files:
+        if p.name != "kobe.txt":
+            shutil.copy(p, tmp_path / p.name)
+    t = time.perf_counter()
+    res = invoke("evaluate", "--records", str(tmp_path), "--format", "csv")
+    assert res.exit_code != 0
+    assert "kobe.txt" in flat(res.output)
+    assert time.perf_counter() - t < 3.0
+
+
+def test_info_exact(records_dir):
+    res = invoke("info", "--records", str(records_dir), "--structure", "exact")
+    assert res.exit_code == 0, res.output
+    out = res.stdout
+    assert "STRUC.mat" in out
+    m = re.search(r"fixed_base_periods_s:\s*\[([^\]]+)\]", out)
+    periods = [float(x) for x in m.group(1).split(",")]
+    assert len(periods) == 3 and all(0.5 < p < 1.0 for p in periods)
+    for name in BENCH_NAMES:
+        assert re.search(rf"^\s+{re.escape(name)}\s+\d", out, flags=re.M), name
+
+
+def test_info_embedded_periods_are_published(monkeypatch):
+    monkeypatch.delenv("MR_ISOLATION_RECORDS", raising=False)
+    res = invoke("info")
+    assert res.exit_code == 0, res.output
+    m = re.search(r"fixed_base_periods_s:\s*\[([^\]]+)\]", res.stdout)
+    periods = [float(x) for x in m.group(1).split(",")]
+    # SPEC §1.1: first fixed-base periods x 0.892 s, y 0.775 s, θ 0.658 s
+    np.testing.assert_allclose(periods, [0.892, 0.775, 0.658], atol=1e-3)
+    iso = float(re.search(r"isolated_period_s:\s*([\d.]+)", res.stdout).group(1))
+    assert 3.0 < iso < 3.2
+    for name in BENCH_NAMES:
+        assert name in res.stdout
+    assert "Kobe*" in res.stdout  # embedded stand-ins are labelled
+
+
+def test_plot_writes_every_figure(records_dir, tmp_path):
+    out = tmp_path / "figs"
+    res = invoke("plot", "--records", str(records_dir), "--structure", "exact", "--record", "El Centro",
+                 "--orientation", "FP-y/FN-x", "--policies", "hierarchical,passive-on", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    expected = {"responses_hierarchical.png", "responses_passive-on.png",
+                "desired_force_hierarchical.png",
+                "device_forces_hierarchical.png", "device_forces_passive-on.png",
+                "hysteresis_hierarchical.png", "hysteresis_passive-on.png", "J_bars.png"}
+    assert set(os.listdir(out)) == expected  # passive-on has no desired force; no temp files
+    for name in expected:
+        data = (out / name).read_bytes()
+        assert len(data) > 5000 and data[:8] == b"\x89PNG\r\n\x1a\n", name
+    printed = {os.path.basename(line) for line in res.stdout.split()}
+    assert printed == expected
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    """``mr-isolation evaluate`` with no arguments (embedded structure and records, unless
+    MR_ISOLATION_RECORDS names a folder): slow, run once."""
+    res = invoke("evaluate")
+    return res
+
+
+@pytest.mark.slow
+def test_evaluate_default_prints_two_tables(default_run):
+    assert default_run.exit_code == 0, default_run.output
+    out = default_run.stdout
+    assert out.count("J1–J9, FP-x/FN-y") == 1 and out.count("J1–J9, FP-y/FN-x") == 1
+    assert out.index("FP-x/FN-y") < out.index("FP-y/FN-x")
+    assert "Values above 1" in out
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="render_rich (mr_isolation_env/evaluation.py) lets rich "
+                   "elide the J values ('0.9…') on an 80-column or piped stdout; remove when fixed")
+def test_evaluate_default_table_shows_whole_values(default_run):
+    out = default_run.stdout
+    # 2 orientations × (7 records × 4 policies + 4 means) rows × 9 values, all as d.ddd
+    assert len(re.findall(r"\d\.\d{3}", out)) >= 2 * 32 * 9
