@@ -172,3 +172,31 @@ def test_stroke_limit_terminates():
         if term or trunc:
             break
     assert term and "stroke_limit" in info["termination"] and "J" in info
+
+
+def test_measurement_delay_shifts_observations():
+    opts = {"record": "El Centro", "orientation": "FP-x/FN-y"}
+    plain, delayed = MRBaseIsolationEnv(), MRBaseIsolationEnv({"measurement_delay": 3})
+    seq_p = [plain.reset(seed=0, options=opts)[0]]
+    seq_d = [delayed.reset(seed=0, options=opts)[0]]
+    for _ in range(40):
+        a = np.full(16, 0.7, np.float32)
+        seq_p.append(plain.step(a)[0])
+        seq_d.append(delayed.step(a)[0])
+    seq_p, seq_d = np.array(seq_p), np.array(seq_d)
+    np.testing.assert_array_equal(seq_d[3:], seq_p[:-3])
+    np.testing.assert_array_equal(seq_d[:3], np.repeat(seq_p[:1], 3, axis=0))
+
+
+def test_noise_level_matches_config():
+    e = MRBaseIsolationEnv({"sensor_noise": 0.05})
+    clean = MRBaseIsolationEnv()
+    o, _ = e.reset(seed=0, options={"record": "Kobe", "orientation": "FP-x/FN-y"})
+    c, _ = clean.reset(seed=0, options={"record": "Kobe", "orientation": "FP-x/FN-y"})
+    diffs = [o - c]
+    for _ in range(400):
+        o = e.step(np.zeros(16, np.float32))[0]
+        c = clean.step(np.zeros(16, np.float32))[0]
+        diffs.append(o - c)
+    # noise RMS = 0.05 × scale, i.e. 0.05 in scaled units
+    assert np.std(np.array(diffs)) == pytest.approx(0.05, rel=0.05)
