@@ -20,6 +20,7 @@ from mr_isolation_env.model import ControlModel
 from mr_isolation_env.observation import ObservationLayout
 
 from .base import MeasuredPolicy, shaped_like
+from .kernels import hierarchical_lanes
 
 #: default desired-force amplitude ζ (kN), SPEC §4
 DEFAULT_ZETA_KN = 4000.0
@@ -30,24 +31,22 @@ def hierarchical_commands(base_vel: np.ndarray, force: np.ndarray, stroke: np.nd
                           inverse: InverseModel = THESIS_INVERSE) -> tuple[np.ndarray, np.ndarray]:
     """The four steps above for a batch: returns (commands (L,16), desired forces (L,2) kN).
 
+    Compiled (:func:`baselines.kernels.hierarchical_lanes`); the inverse model's table
+    comes from ``inverse``.
+
     ``base_vel`` (L,3) m/s; ``force`` (L,16) kN on the base; ``stroke``, ``stroke_vel``
     (L,16) m, m/s; device order x1–8, y1–8.
     """
+    force = np.ascontiguousarray(force, dtype=float)
     L = force.shape[0]
     v = np.zeros((L, 16))
-    f_d = -zeta * np.sign(base_vel[:, :2])  # (L, 2): x, y
-    for j in range(2):
-        sl = slice(8 * j, 8 * j + 8)
-        F = force[:, sl]
-        fd = f_d[:, j:j + 1]
-        f_mr = F.sum(axis=1, keepdims=True)
-        go = (fd - f_mr) * f_mr > 0
-        in_l = (F * fd > 0) & go
-        n = in_l.sum(axis=1, keepdims=True)
-        r_star = np.where(in_l, -fd / np.maximum(n, 1), 0.0)
-        cmd = inverse.command(r_star, stroke[:, sl], stroke_vel[:, sl])
-        v[:, sl] = np.where(in_l, cmd, 0.0)
-    return np.clip(v, 0.0, 1.0), f_d
+    f_d = np.zeros((L, 2))
+    seg = np.array(inverse.segments, dtype=float)
+    hierarchical_lanes(np.ascontiguousarray(base_vel, dtype=float), force,
+                       np.ascontiguousarray(stroke, dtype=float),
+                       np.ascontiguousarray(stroke_vel, dtype=float), float(zeta),
+                       inverse.kx, inverse.kxd_a, inverse.kxd_b, seg, v, f_d)
+    return v, f_d
 
 
 class Hierarchical(MeasuredPolicy):

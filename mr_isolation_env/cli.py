@@ -123,9 +123,7 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
         df = run(factories, suite=suite, orientations=orients, records_dir=records,
                  structure=structure, intensity=intensity, progress=lambda n: bar.advance(task, n))
     if fmt == Fmt.table:
-        from rich.console import Console
-
-        render_rich(df, Console())
+        render_rich(df)
         text = render(df, "markdown") if out else None
     else:
         text = render(df, fmt.value)
@@ -207,13 +205,24 @@ def identify(voltages: str = typer.Option("0:1:0.05", "--voltages", help="start:
     try:
         if ":" in voltages:
             a, b, s = map(float, voltages.split(":"))
+            if not (s > 0 and b >= a):
+                raise ValueError
             v = np.round(np.arange(a, b + s / 2, s), 10)
         else:
             v = np.array([float(x) for x in voltages.split(",")])
     except ValueError:
-        raise typer.BadParameter(f"cannot read {voltages!r}", param_hint="--voltages") from None
-    f = "csv" if fmt == Fmt.markdown else fmt.value
-    text = identify_command_impl(v, f, out, plots)
+        raise typer.BadParameter(f"cannot read {voltages!r}: give start:stop:step with step > 0 "
+                                 "and stop ≥ start, or a comma list", param_hint="--voltages") from None
+    if v.size == 0 or not np.all(np.isfinite(v)) or v.min() < 0:
+        raise typer.BadParameter(f"voltages must be finite and ≥ 0, got {voltages!r}", param_hint="--voltages")
+    if plots is not None:
+        try:
+            plots.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise typer.BadParameter(f"cannot create {plots}: {exc}", param_hint="--plots") from None
+    if fmt == Fmt.markdown:
+        raise typer.BadParameter("identify writes table, csv or json", param_hint="--format")
+    text = identify_command_impl(v, fmt.value, out, plots)
     if out is None:
         typer.echo(text)
 

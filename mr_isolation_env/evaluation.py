@@ -17,9 +17,10 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .criteria import J_NAMES, criteria, response_peaks
+from .batch_runner import run_peaks_batch
+from .criteria import J_NAMES, criteria
 from .ground_motions import ORIENTATIONS, get_record, load_suite
-from .simulation import N_SUB, simulate_batch
+from .simulation import N_SUB
 
 Factory = Callable[[Any], Any]
 COLUMNS = ("record", "orientation", "policy", "stand_in", *J_NAMES)
@@ -60,8 +61,8 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
     env = make_env(structure, records_dir, suite, n_sub)
     cases = _cases(suite, records_dir, records, orientations)
     grounds = [np.ascontiguousarray(r.components(o, intensity)) for r, o in cases]
-    unc = simulate_batch(env.building.uncontrolled(), grounds, None, n_sub=n_sub, progress=progress)
-    unc_peaks = [response_peaks(h) for h in unc]
+    unc_peaks = run_peaks_batch(env.building.uncontrolled(), grounds, None, n_sub=n_sub,
+                                progress=progress)
     names = list(policies)
     n = len(grounds)
     acts = []
@@ -79,11 +80,11 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
         return np.concatenate([np.asarray(act(obs[i * n:(i + 1) * n]), dtype=float).reshape(n, 16)
                                for i, act in enumerate(acts)])
 
-    hist = simulate_batch(env.building, grounds * len(names), all_policies, sensors=env.sensors,
-                          n_sub=n_sub, progress=progress) if names else []
+    peaks = run_peaks_batch(env.building, grounds * len(names), all_policies, sensors=env.sensors,
+                            n_sub=n_sub, rng=env.np_random, progress=progress) if names else []
     rows = []
     for i, name in enumerate(names):
-        for (rec, o), h, u in zip(cases, hist[i * n:(i + 1) * n], unc_peaks):
+        for (rec, o), h, u in zip(cases, peaks[i * n:(i + 1) * n], unc_peaks):
             J = criteria(h, u)
             rows.append({"record": rec.name, "orientation": o, "policy": name,
                          "stand_in": bool(rec.stand_in), **J, "label": rec.label})
@@ -146,7 +147,9 @@ def render_rich(df: pd.DataFrame, console=None) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    console = console or Console()
+    if console is None:
+        width = Console().width
+        console = Console(width=max(width, 150))  # never elide J values on narrow/piped output
     for o, part in df.groupby("orientation", sort=False):
         t = Table(title=f"J1–J9, {o}", title_justify="left")
         t.add_column("Earthq.")
@@ -187,6 +190,9 @@ def write_atomic(path: str | os.PathLike, text: str) -> Path:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results files follow the umask
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

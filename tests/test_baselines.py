@@ -119,7 +119,7 @@ def test_share_for_every_N(n_in):
     assert fd[0, 0] == ZETA
     r_star = -ZETA / n_in
     expected = THESIS_INVERSE.command(r_star, -0.2, -0.8)
-    np.testing.assert_array_equal(v[0, :n_in], expected)
+    np.testing.assert_allclose(v[0, :n_in], expected, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(v[0, n_in:8], 0.0)
     r0, r1 = THESIS_INVERSE.force(0.0, -0.2, -0.8), THESIS_INVERSE.force(1.0, -0.2, -0.8)
     if r1 < r_star < r0:  # realisable: the model gives exactly the share
@@ -206,7 +206,8 @@ def _reference_hierarchical(base_vel, force, stroke, stroke_vel, zeta):
 def test_batch_matches_step_by_step_reference(vel, force, stroke, stroke_vel, zeta):
     v, fd = run(vel, force, stroke, stroke_vel, zeta)
     assert v.shape == (5, 16) and fd.shape == (5, 2)
-    np.testing.assert_array_equal(v, _reference_hierarchical(vel, force, stroke, stroke_vel, zeta))
+    np.testing.assert_allclose(v, _reference_hierarchical(vel, force, stroke, stroke_vel, zeta),
+                               rtol=0, atol=1e-12)
 
 
 def test_default_zeta_is_4000_kN(env):

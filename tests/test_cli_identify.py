@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import re
+import stat
 
 import numpy as np
 import pandas as pd
@@ -100,6 +102,10 @@ def test_out_writes_the_file(runner, tmp_path):
     check_frame(pd.read_csv(tmp_path / "t.csv"), [0.0, 0.5, 1.0])
     check_frame(pd.DataFrame(json.loads((tmp_path / "t.json").read_text())["rows"]), [0, 0.5, 1])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.json", "t.txt"]  # no temps
+    umask = os.umask(0o022)
+    os.umask(umask)
+    for p in tmp_path.iterdir():  # an ordinary file, not mkstemp's private 0o600
+        assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask, p
 
 
 def test_bad_arguments(runner):

@@ -1,0 +1,81 @@
+"""Many records and policies at once, reduced to J quantities on the fly (no histories).
+
+:func:`run_peaks_batch` is :func:`.simulation.simulate_batch` without the stored response:
+each lane's peaks, RMS sums and energies are accumulated by the compiled
+:func:`.running_criteria.observe_lanes` (which also builds the observations), so memory
+stays O(lanes) however long the records are. The evaluation harness uses it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .criteria import ResponsePeaks
+from .damper import W_STEP
+from .model import N_DEVICES, BuildingModel
+from .observation import OBS_BOUND, Sensors, source_index
+from .running_criteria import N_ACC, observe_lanes, peaks_from_running
+from .simulation import DT, N_SUB, Simulator, _check_ground
+
+
+def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
+                    policy: Callable[[np.ndarray], np.ndarray] | None = None, *,
+                    sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
+                    w_step: float = W_STEP, rng: np.random.Generator | None = None,
+                    progress: Callable[[int], None] | None = None) -> list[ResponsePeaks]:
+    """Peaks of every lane (one record each) under ``policy(obs (L, n)) -> (L, 16)``.
+
+    Same stepping, observation and command conventions as ``simulate_batch``; lanes past
+    their record's end are frozen. ``progress(n)`` is called every 500 steps.
+    """
+    grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
+    L = len(grounds)
+    if L == 0:
+        raise ValueError("run_peaks_batch needs at least one record")
+    lengths = np.array([g.shape[0] for g in grounds])
+    n_max = int(lengths.max())
+    G = np.zeros((n_max, L, 2))
+    for i, g in enumerate(grounds):
+        G[: len(g), i] = g
+    sim = Simulator(model, L, dt, n_sub, w_step)
+    sensors = sensors or Sensors()
+    sensors.reset()
+    layout = sensors.layout
+    src = source_index(layout)
+    inv_scale = 1.0 / layout.scale
+    obs = np.zeros((L, layout.size))
+    acc = np.zeros((L, N_ACC))
+    norm = np.ones((L, 8))
+    terms = np.zeros((L, 9))
+    reward = np.zeros(L)
+    weights = np.zeros(9)
+    cmd = np.zeros((L, N_DEVICES))
+    controlled = model.with_devices and policy is not None
+    first = np.ones(L, dtype=np.bool_)
+    active = np.ones(L, dtype=np.bool_)
+    for k in range(n_max):
+        y = sim.outputs()
+        bad = observe_lanes(y, G[k], sim.u, first, active, acc, norm, weights, dt, terms, reward,
+                            src, inv_scale, OBS_BOUND, obs)
+        if bad:
+            sim.check_finite()
+            raise FloatingPointError(f"non-finite response at step {k}")
+        if k == 0:
+            first[:] = False
+        if k == n_max - 1:
+            break
+        if controlled:
+            o = obs if sensors.passthrough else sensors.postprocess(obs.copy(), rng)
+            c = np.asarray(policy(o.astype(np.float32)), dtype=float).reshape(L, N_DEVICES)
+            if not np.isfinite(c.sum()):
+                raise ValueError(f"policy returned non-finite commands at step {k}")
+            np.minimum(np.maximum(c, 0.0), 1.0, out=cmd)
+        np.less(k + 1, lengths, out=active)
+        sim.step(cmd, G[k], G[k + 1], active)
+        if progress is not None and (k + 1) % 500 == 0:
+            progress(500)
+    if progress is not None:
+        progress((n_max - 1) % 500)
+    return [peaks_from_running(acc[i]) for i in range(L)]
