@@ -66,6 +66,24 @@ def _check_records(records: Optional[Path]) -> None:
         raise typer.BadParameter(str(exc), param_hint="--records") from None
 
 
+def _check_structure(structure: str, records: Optional[Path]) -> None:
+    from .building import resolve_superstructure
+
+    try:
+        resolve_superstructure(structure, records)
+    except (FileNotFoundError, ValueError) as exc:
+        raise typer.BadParameter(str(exc), param_hint="--structure") from None
+
+
+def _check_record(name: str, records: Optional[Path]) -> None:
+    from .ground_motions import get_record
+
+    try:
+        get_record(name, "benchmark", records)
+    except (KeyError, ValueError) as exc:
+        raise typer.BadParameter(str(exc.args[0]) if exc.args else str(exc), param_hint="--record") from None
+
+
 def _progress(total: int, description: str):
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -91,6 +109,8 @@ def info(records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT) 
     from .ground_motions import load_suite, suite_names
     from .model import BuildingModel
 
+    _check_records(records)
+    _check_structure(structure, records)
     console = Console()
     m = BuildingModel(superstructure=resolve_superstructure(structure, records))
     for k, v in m.summary().items():
@@ -111,11 +131,13 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
              intensity: float = typer.Option(1.0, "--intensity", min=1e-6),
              suite: str = typer.Option("benchmark", "--suite")) -> None:
     """J1–J9 tables of the baselines (thesis Tables 5.1/5.2) on a suite of records."""
-    from .evaluation import evaluate as run, progress_total, render, render_rich, write_atomic
+    from .evaluation import evaluate as run
+    from .evaluation import progress_total, render, render_rich, write_atomic
 
     factories = _policy_factories(policies)
     _check_out(out)
     _check_records(records)
+    _check_structure(structure, records)
     orients = _orientations(orientation)
     total = progress_total(suite, records, None, orients, len(factories))
     with _progress(total, "simulating") as bar:
@@ -149,6 +171,9 @@ def plot(record: str = typer.Option("El Centro", "--record"),
     factories = _policy_factories(policies)
     if orientation == Orient.both:
         raise typer.BadParameter("plot takes one orientation", param_hint="--orientation")
+    _check_records(records)
+    _check_structure(structure, records)
+    _check_record(record, records)
     paths = write_case_figures(out, factories, records_dir=records, structure=structure,
                                record=record, orientation=orientation.value)
     for p in paths:

@@ -36,7 +36,7 @@ from .damper import DEFAULT_ETA, DamperParameters
 from .ground_motions import ORIENTATIONS, get_record, load_suite
 from .model import N_DEVICES, BuildingModel, ControlModel
 from .observation import OBS_BOUND, ObservationLayout, Sensors, source_index
-from .responses import N_OUTPUTS, OUTPUTS, ResponseHistory
+from .responses import N_OUTPUTS, ResponseHistory
 from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
 from .simulation import DT, N_SUB, Simulator, uncontrolled_peaks
 

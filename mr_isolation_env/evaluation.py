@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from .atomic import write_text_atomic
 from .batch_runner import run_peaks_batch
 from .criteria import J_NAMES, criteria
 from .ground_motions import ORIENTATIONS, get_record, load_suite
@@ -24,6 +24,8 @@ from .simulation import N_SUB
 
 Factory = Callable[[Any], Any]
 COLUMNS = ("record", "orientation", "policy", "stand_in", *J_NAMES)
+#: written to csv/json after COLUMNS: the display label (``Kobe*``, ``Sylmar†``) the footnotes key
+EXTRA_COLUMNS = ("label",)
 
 
 def make_env(structure: str | os.PathLike = "embedded", records_dir: str | os.PathLike | None = None,
@@ -169,7 +171,7 @@ def render_rich(df: pd.DataFrame, console=None) -> None:
 
 def render(df: pd.DataFrame, fmt: str) -> str:
     """Text of the results in ``csv``, ``json`` or ``markdown``."""
-    cols = list(COLUMNS)
+    cols = list(COLUMNS) + list(EXTRA_COLUMNS)
     if fmt == "csv":
         return df[cols].to_csv(index=False, float_format="%.6f")
     if fmt == "json":
@@ -182,20 +184,5 @@ def render(df: pd.DataFrame, fmt: str) -> str:
 
 
 def write_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Write text to ``path`` atomically (temp file in the same folder, then rename)."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"output folder does not exist: {path.parent}")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results files follow the umask
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+    """Write text to ``path`` atomically (UTF-8; temp file in the same folder, then rename)."""
+    return write_text_atomic(path, text)

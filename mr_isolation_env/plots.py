@@ -75,22 +75,15 @@ def render_plan_view(env: "MRBaseIsolationEnv", fig=None):
 
 def save_figure(fig, path: str | Path) -> Path:
     """Save a figure as PNG atomically (temp file + rename) and close it."""
-    import os
-    import tempfile
+    from .atomic import write_atomic_with
 
     plt = _pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
+        return write_atomic_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
         plt.close(fig)
-    return path
 
 
 def hysteresis_figure(histories: dict[str, ResponseHistory], device: int = 0):

@@ -27,8 +27,8 @@ from .criteria import J_NAMES, TERM_NAMES
 from .env import MRBaseIsolationEnv
 from .ground_motions import get_record, load_suite
 from .model import N_DEVICES
-from .responses import OUTPUTS
-from .running_criteria import N_ACC, accumulate_lanes, criteria_from_running, normaliser
+from .observation import OBS_BOUND, source_index
+from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
 from .simulation import DT, Simulator, uncontrolled_peaks
 
 
@@ -67,6 +67,11 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         self._k = np.zeros(L, dtype=np.int64)
         self._scale = np.ones(L)
         self._case: list = [None] * L
+        self._labels = np.empty(L, dtype=object)
+        self._orientations = np.empty(L, dtype=object)
+        self._obs_src = source_index(t.observation_layout)
+        self._inv_scale = 1.0 / t.observation_layout.scale
+        self._obs = np.zeros((L, t.observation_layout.size))
         self._norm = np.ones((L, 8))
         self._acc = np.zeros((L, N_ACC))
         self._terms = np.zeros((L, len(TERM_NAMES)))
@@ -118,6 +123,8 @@ class MRBaseIsolationVectorEnv(VectorEnv):
             off, n = self._ground_of(record, orientation)
             self._off[lane], self._len[lane], self._scale[lane] = off, n, intensity
             self._case[lane] = (record, orientation, intensity)
+            self._labels[lane] = record.label
+            self._orientations[lane] = orientation
             chosen.append((lane, record, orientation, off, n))
         missing = [(r, o, off, n) for _, r, o, off, n in chosen if (r.label + str(r.source), o) not in self._norm1]
         if missing:
@@ -156,24 +163,38 @@ class MRBaseIsolationVectorEnv(VectorEnv):
             self._started = True
         self._restart(mask, options)
         self._needs_reset[mask] = False
-        y = self.simulator.outputs()
-        ag = self._ag()
-        accumulate_lanes(y, ag, mask, mask, self._acc, self._norm, self._weights, DT,
-                         self._terms, self._reward)
         if mask.all():
             self.sensors.reset()
-        obs = self.sensors.measure(y, ag, self.simulator.u, self._np_random, restart=mask)
+        obs = self._observe(mask, mask, restart=mask)
         return obs, self._infos(None)
+
+    def _observe(self, first: np.ndarray, active: np.ndarray, restart: np.ndarray | None = None,
+                 post: bool = True) -> np.ndarray:
+        """Outputs → running criteria and reward terms → scaled observations (compiled)."""
+        y = self.simulator.outputs()
+        self._y = y
+        bad = observe_lanes(y, self._ag(), self.simulator.u, first, active, self._acc, self._norm,
+                            self._weights, DT, self._terms, self._reward, self._obs_src,
+                            self._inv_scale, OBS_BOUND, self._obs)
+        if bad:
+            self.simulator.check_finite()
+            raise FloatingPointError("non-finite response in lane(s) "
+                                     f"{np.flatnonzero(~np.isfinite(y).all(axis=1)).tolist()}")
+        if not post or self.sensors.passthrough:
+            return self._obs.astype(np.float32)
+        return self.sensors.postprocess(self._obs.copy(), self._np_random, restart)
 
     def step(self, actions):
         a = np.asarray(actions, dtype=float)
         L = self.num_envs
         if a.shape != (L, N_DEVICES):
             raise ValueError(f"actions must have shape ({L}, {N_DEVICES}), got {a.shape}")
-        bad = ~np.isfinite(a)
-        if bad.any():
-            raise ValueError(f"actions have non-finite values at (lane, device) {np.argwhere(bad).tolist()[:8]}")
-        cmd = np.clip(a, 0.0, 1.0)
+        if not np.isfinite(a.sum()):
+            bad = ~np.isfinite(a)
+            if bad.any():
+                raise ValueError("actions have non-finite values at (lane, device) "
+                                 f"{np.argwhere(bad).tolist()[:8]}")
+        cmd = np.minimum(np.maximum(a, 0.0), 1.0)
         mode = self.metadata["autoreset_mode"]
         restart = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else np.zeros(L, bool)
         if restart.any():
@@ -184,19 +205,11 @@ class MRBaseIsolationVectorEnv(VectorEnv):
             raise RuntimeError("an episode has ended: reset it with reset(options={'reset_mask': …})")
         self.simulator.step(cmd, self._ag(0), self._ag(1), stepping)
         self._k[stepping] += 1
-        y = self.simulator.outputs()
-        if not np.isfinite(y).all():
-            self.simulator.check_finite()
-            raise FloatingPointError("non-finite response in lane(s) "
-                                     f"{np.flatnonzero(~np.isfinite(y).all(axis=1)).tolist()}")
-        ag = self._ag()
-        accumulate_lanes(y, ag, restart, self._all, self._acc, self._norm, self._weights, DT,
-                         self._terms, self._reward)
+        obs = self._observe(restart, self._all, restart=restart)
         reward = np.where(restart, 0.0, self._reward)
-        obs = self.sensors.measure(y, ag, self.simulator.u, self._np_random, restart=restart)
         limit = self.config["stroke_limit"]
-        iso = y[:, OUTPUTS["iso"]]
-        terminated = stepping & (limit is not None) & (np.hypot(iso[:, :8], iso[:, 8:]).max(axis=1) > (limit or 0))
+        peak_iso = self._terms[:, 2] * self._norm[:, 2]  # max_i ‖d_i‖ of this step (m)
+        terminated = stepping & (limit is not None) & (peak_iso > (limit or 0))
         truncated = stepping & (self._k >= self._len - 1) & ~terminated
         done = terminated | truncated
         infos = self._infos(done)
@@ -207,12 +220,8 @@ class MRBaseIsolationVectorEnv(VectorEnv):
                 infos["final_obs"] = obs.copy()
                 infos["_final_obs"] = done.copy()
                 self._restart(done, {})
-                y = self.simulator.outputs()
-                ag = self._ag()
-                accumulate_lanes(y, ag, done, done, self._acc, self._norm, self._weights, DT,
-                                 self._terms, self._reward)
-                fresh = self.sensors.layout.raw(y, ag, self.simulator.u) / self.sensors.layout.scale
-                obs[done] = np.clip(fresh[done], -100, 100)
+                fresh = self._observe(done, done, post=False)
+                obs[done] = fresh[done]
                 if self.sensors.delay_steps and self.sensors._buf is not None:
                     self.sensors._buf[:, done] = fresh[done]
         return obs, reward, terminated, truncated, infos
@@ -221,9 +230,8 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         L = self.num_envs
         ones = np.ones(L, dtype=bool)
         info: dict[str, Any] = {"time": self._k * DT, "_time": ones,
-                                "record": np.array([c[0].label for c in self._case], dtype=object),
-                                "_record": ones,
-                                "orientation": np.array([c[1] for c in self._case], dtype=object),
+                                "record": self._labels.copy(), "_record": ones,
+                                "orientation": self._orientations.copy(),
                                 "_orientation": ones,
                                 "intensity": self._scale.copy(), "_intensity": ones}
         for j, name in enumerate(TERM_NAMES):

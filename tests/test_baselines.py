@@ -9,8 +9,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from baselines import (POLICY_NAMES, ClippedOptimal, Hierarchical, LQGDesign, PassiveOff, PassiveOn,
-                       design_lqg, make_policy, policy_factory)
+from baselines import (
+    POLICY_NAMES,
+    ClippedOptimal,
+    Hierarchical,
+    LQGDesign,
+    PassiveOff,
+    PassiveOn,
+    design_lqg,
+    make_policy,
+    policy_factory,
+)
 from baselines.hierarchical import DEFAULT_ZETA_KN, hierarchical_commands
 from mr_isolation_env.criteria import J_NAMES, criteria
 from mr_isolation_env.env import MRBaseIsolationEnv
@@ -71,6 +80,15 @@ def test_gate_closed_when_devices_give_no_force():
     # f_MR = 0: (f_d − 0)·0 = 0, not > 0 → all commands 0 (the controller starts at rest)
     v, _ = run(*state(vx=0.3, Fx=0.0))
     np.testing.assert_array_equal(v[:, X], 0.0)
+
+
+def test_gate_closed_when_forces_cancel_or_reach_desired():
+    # devices pushing both ways with f_MR = 0 exactly: gate closed, even for those with F·f_d > 0
+    base_vel, force, stroke, stroke_vel = state(vx=0.3)
+    force[0, X] = [-300.0, 300.0, -100.0, 100.0, -250.0, 250.0, 0.0, 0.0]
+    np.testing.assert_array_equal(run(base_vel, force, stroke, stroke_vel)[0][:, X], 0.0)
+    # f_MR = f_d exactly (8 × −500 = −4000): (f_d − f_MR)·f_MR = 0 → closed
+    np.testing.assert_array_equal(run(*state(vx=0.3, Fx=-500.0))[0][:, X], 0.0)
 
 
 def test_gate_open_when_total_force_short_of_desired():

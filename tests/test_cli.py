@@ -6,6 +6,7 @@ import io
 import os
 import re
 import shutil
+import stat
 import time
 
 import numpy as np
@@ -18,7 +19,7 @@ from mr_isolation_env.cli import app
 
 from .conftest import BENCH_NAMES
 
-HEADER = "record,orientation,policy,stand_in,J1,J2,J3,J4,J5,J6,J7,J8,J9"
+HEADER = "record,orientation,policy,stand_in,J1,J2,J3,J4,J5,J6,J7,J8,J9,label"
 J = [f"J{i}" for i in range(1, 10)]
 ORIENTS = ("FP-x/FN-y", "FP-y/FN-x")
 BOX = re.compile(r"[\s│╭╮╰╯─┃┏┓┗┛━]+")
@@ -136,16 +137,32 @@ def test_evaluate_unknown_policy_lists_valid(records_dir):
 
 
 def test_evaluate_records_folder_missing_a_file(records_dir, tmp_path):
-    files = sorted(p for p in records_dir.iterdir() if p.suffix == ".txt")
-    assert len(files) == 7
-    for p in files:
-        if p.name != "kobe.txt":
-            shutil.copy(p, tmp_path / p.name)
+    assert len([p for p in records_dir.iterdir() if p.suffix == ".txt"]) == 7
+    _six_of_seven(records_dir, tmp_path)
+    assert len(os.listdir(tmp_path)) == 6
     t = time.perf_counter()
     res = invoke("evaluate", "--records", str(tmp_path), "--format", "csv")
     assert res.exit_code != 0
     assert "kobe.txt" in flat(res.output)
     assert time.perf_counter() - t < 3.0
+
+
+def _six_of_seven(records_dir, folder):
+    for p in records_dir.iterdir():
+        if p.suffix == ".txt" and p.name != "kobe.txt":
+            shutil.copy(p, folder / p.name)
+    return folder
+
+
+@pytest.mark.parametrize("command", [["info"], ["plot", "--policies", "passive-off"]])
+def test_other_commands_report_missing_record_file(records_dir, tmp_path, command):
+    folder = _six_of_seven(records_dir, tmp_path)
+    args = [*command, "--records", str(folder)]
+    if command[0] == "plot":
+        args += ["--out", str(tmp_path / "figs")]
+    res = runner().invoke(app, args)
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit), res.exception
+    assert "kobe.txt" in flat(res.output)
 
 
 def test_info_exact(records_dir):
@@ -175,21 +192,38 @@ def test_info_embedded_periods_are_published(monkeypatch):
     assert "Kobe*" in res.stdout  # embedded stand-ins are labelled
 
 
-def test_plot_writes_every_figure(records_dir, tmp_path):
-    out = tmp_path / "figs"
+PLOT_FILES = {"responses_hierarchical.png", "responses_passive-on.png",
+              "desired_force_hierarchical.png",
+              "device_forces_hierarchical.png", "device_forces_passive-on.png",
+              "hysteresis_hierarchical.png", "hysteresis_passive-on.png", "J_bars.png"}
+
+
+@pytest.fixture(scope="module")
+def plot_run(records_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("plot") / "figs"
     res = invoke("plot", "--records", str(records_dir), "--structure", "exact", "--record", "El Centro",
                  "--orientation", "FP-y/FN-x", "--policies", "hierarchical,passive-on", "--out", str(out))
+    return res, out
+
+
+def test_plot_writes_every_figure(plot_run):
+    res, out = plot_run
     assert res.exit_code == 0, res.output
-    expected = {"responses_hierarchical.png", "responses_passive-on.png",
-                "desired_force_hierarchical.png",
-                "device_forces_hierarchical.png", "device_forces_passive-on.png",
-                "hysteresis_hierarchical.png", "hysteresis_passive-on.png", "J_bars.png"}
-    assert set(os.listdir(out)) == expected  # passive-on has no desired force; no temp files
-    for name in expected:
+    # passive-on has no desired force; no temp files are left
+    assert set(os.listdir(out)) == PLOT_FILES
+    for name in PLOT_FILES:
         data = (out / name).read_bytes()
         assert len(data) > 5000 and data[:8] == b"\x89PNG\r\n\x1a\n", name
     printed = {os.path.basename(line) for line in res.stdout.split()}
-    assert printed == expected
+    assert printed == PLOT_FILES
+
+
+def test_plot_files_follow_umask(plot_run):
+    _, out = plot_run
+    umask = os.umask(0o022)
+    os.umask(umask)
+    for name in PLOT_FILES:
+        assert stat.S_IMODE(os.stat(out / name).st_mode) == 0o666 & ~umask, name
 
 
 @pytest.fixture(scope="module")
@@ -210,9 +244,8 @@ def test_evaluate_default_prints_two_tables(default_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="render_rich (mr_isolation_env/evaluation.py) lets rich "
-                   "elide the J values ('0.9…') on an 80-column or piped stdout; remove when fixed")
 def test_evaluate_default_table_shows_whole_values(default_run):
+    """rich must not elide the values ('0.9…') on an 80-column or piped stdout."""
     out = default_run.stdout
     # 2 orientations × (7 records × 4 policies + 4 means) rows × 9 values, all as d.ddd
     assert len(re.findall(r"\d\.\d{3}", out)) >= 2 * 32 * 9

@@ -117,8 +117,6 @@ def test_bad_arguments(runner):
     assert res.exit_code != 0 and "xml" in res.output
 
 
-@pytest.mark.xfail(strict=False, reason="cli.identify lets the ValueError/ZeroDivisionError of "
-                   "invalid voltage lists escape as a traceback instead of a usage error")
 @pytest.mark.parametrize("voltages", ["0,-0.5", "0:1:0", "1:0:0.1"])
 def test_invalid_voltage_lists_are_usage_errors(runner, voltages):
     res = invoke(runner, "--voltages", voltages, "--format", "csv")

@@ -49,7 +49,12 @@ def test_running_criteria_equal_history_criteria(elcentro):
     """The env's step-by-step accumulators give the J of the stored history, and the
     reward terms peak at exactly 1 for the uncontrolled building normalised by itself."""
     from mr_isolation_env.running_criteria import (
-        N_ACC, accumulate_lanes, criteria_from_running, normaliser, peaks_from_running)
+        N_ACC,
+        accumulate_lanes,
+        criteria_from_running,
+        normaliser,
+        peaks_from_running,
+    )
 
     m = BuildingModel()
     unc = uncontrolled_response(m, elcentro)

@@ -223,9 +223,8 @@ def test_write_atomic_failure_keeps_old_file(tmp_path):
     assert os.listdir(tmp_path) == ["out.json"]
 
 
-@pytest.mark.xfail(strict=True, reason="write_atomic keeps mkstemp's 0600 mode "
-                   "(mr_isolation_env/evaluation.py write_atomic); remove this mark when fixed")
 def test_write_atomic_file_mode_follows_umask(tmp_path):
+    """Not mkstemp's 0600: a results file is readable like any other file."""
     p = tmp_path / "out.csv"
     umask = os.umask(0o022)
     os.umask(umask)

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from mr_isolation_env.criteria import criteria
-from mr_isolation_env.simulation import Simulator, simulate, simulate_batch, uncontrolled_response
+from mr_isolation_env.simulation import (
+    Simulator,
+    simulate,
+    simulate_batch,
+    uncontrolled_response,
+)
 
 
 @pytest.mark.parametrize("name, orientation", [("Rinaldi", "FP-x/FN-y"), ("Kobe", "FP-y/FN-x"),

@@ -24,7 +24,6 @@ from mr_isolation_env.ground_motions import (
     BENCHMARK_RECORDS,
     ORIENTATIONS,
     RECORDS_ENV_VAR,
-    STANDARD_GRAVITY as G,
     GroundMotion,
     RecordFormatError,
     UnknownRecordError,
@@ -39,6 +38,7 @@ from mr_isolation_env.ground_motions import (
     read_csv,
     suite_names,
 )
+from mr_isolation_env.ground_motions import STANDARD_GRAVITY as G
 
 BENCH = Path(__file__).resolve().parents[2] / "shared" / "benchmark"
 RECORDS = BENCH / "records"

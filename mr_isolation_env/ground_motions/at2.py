@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .readers import PathLike, _build, _read_lines, _to_float
-from .record import MIN_DURATION, RecordFormatError, _check_positive_dt, unit_factor
+from .record import MIN_DURATION, GroundMotion, RecordFormatError, _check_positive_dt, unit_factor
 
 __all__ = ["GroundMotionComponent", "read_at2", "read_at2_pair"]
 

@@ -20,21 +20,65 @@ Units: kN, m, s; voltages normalised (1 = 10 V).
 
 from .appendix_a import AppendixAResult, DesignPoints, appendix_a_steps, local_fit
 from .command import identify_command_impl, render, render_table, write_atomic
-from .excitation import (Excitation, History, add_measurement_noise, last_cycle,
-                         last_loading_phase, lowpass, plastic_samples, reversals, sinusoid,
-                         synthetic_history, t_wave)
-from .kappa_x import (KappaXEstimate, Separation, average_inclination, estimate_kappa_x,
-                      plastic_branch_separation)
+from .excitation import (
+                         Excitation,
+                         History,
+                         add_measurement_noise,
+                         last_cycle,
+                         last_loading_phase,
+                         lowpass,
+                         plastic_samples,
+                         reversals,
+                         sinusoid,
+                         synthetic_history,
+                         t_wave,
+)
+from .kappa_x import (
+                         KappaXEstimate,
+                         Separation,
+                         average_inclination,
+                         estimate_kappa_x,
+                         plastic_branch_separation,
+)
 from .plots import plot_force_comparison, plot_identification_steps, plot_parameters
-from .procedure import (DEFAULT_VOLTAGES, RECORD_COLUMNS, Device, IdentificationRecord,
-                        IdentificationResult, Measurement, ModelDevice, check_voltages,
-                        identify_at_voltage, identify_from_measurements, identify_sweep, measure,
-                        records_frame, run_identification)
+from .procedure import (
+                         DEFAULT_VOLTAGES,
+                         RECORD_COLUMNS,
+                         Device,
+                         IdentificationRecord,
+                         IdentificationResult,
+                         Measurement,
+                         ModelDevice,
+                         check_voltages,
+                         identify_at_voltage,
+                         identify_from_measurements,
+                         identify_sweep,
+                         measure,
+                         records_frame,
+                         run_identification,
+)
 from .thesis_data import TABLE_2_3_MISPRINTS, compare_with_table, thesis_table_2_3
-from .two_term import (THESIS_TWO_TERM, TwoTermDevice, TwoTermParameters, fit_two_term,
-                       simulate_bouc_wen, simulate_two_term)
-from .validation import ModelComparison, compare_models, make_history, model_force, validation_error
-from .voltage_fit import fit_exponential, fit_kappa_w, fit_residuals, fit_voltage_functions
+from .two_term import (
+                         THESIS_TWO_TERM,
+                         TwoTermDevice,
+                         TwoTermParameters,
+                         fit_two_term,
+                         simulate_bouc_wen,
+                         simulate_two_term,
+)
+from .validation import (
+                         ModelComparison,
+                         compare_models,
+                         make_history,
+                         model_force,
+                         validation_error,
+)
+from .voltage_fit import (
+                         fit_exponential,
+                         fit_kappa_w,
+                         fit_residuals,
+                         fit_voltage_functions,
+)
 from .workflow import ValidationReport, identify_and_validate
 
 __all__ = [

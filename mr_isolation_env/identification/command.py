@@ -4,18 +4,22 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
+from ..atomic import write_text_atomic
 from ..damper import DamperParameters
 from .excitation import synthetic_history
 from .plots import plot_force_comparison, plot_identification_steps, plot_parameters
-from .procedure import RECORD_COLUMNS, check_voltages, identify_sweep, run_identification
+from .procedure import (
+    RECORD_COLUMNS,
+    check_voltages,
+    identify_sweep,
+    run_identification,
+)
 from .two_term import fit_two_term
 from .validation import compare_models
 from .voltage_fit import fit_voltage_functions
@@ -61,25 +65,8 @@ def render(df: pd.DataFrame, fmt: str) -> str:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``.
-
-    The file gets the mode of a plain ``open(path, "w")`` (0o666 less the umask), not
-    mkstemp's private 0o600.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        umask = os.umask(0o022)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``text`` to ``path`` atomically (see :mod:`mr_isolation_env.atomic`)."""
+    write_text_atomic(path, text)
 
 
 def _write_plots(df: pd.DataFrame, v: np.ndarray, folder: Path) -> list[Path]:

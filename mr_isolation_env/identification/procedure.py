@@ -27,7 +27,13 @@ import pandas as pd
 
 from ..damper import DamperParameters, run_constant_voltage
 from ._checks import series_set
-from .appendix_a import MIN_REACH, NOISY_WINDOW, AppendixAResult, DesignPoints, appendix_a_steps
+from .appendix_a import (
+    MIN_REACH,
+    NOISY_WINDOW,
+    AppendixAResult,
+    DesignPoints,
+    appendix_a_steps,
+)
 from .excitation import Excitation, add_measurement_noise, lowpass, sinusoid, t_wave
 from .kappa_x import PLASTIC_MARGIN, KappaXEstimate, estimate_kappa_x
 
