@@ -86,9 +86,10 @@ def test_unknown_orientation_raises(records_dir):
 # ---------------------------------------------------------------------------
 def test_render_csv_round_trips(df):
     text = render(df, "csv")
-    assert text.splitlines()[0] == ",".join(HEADER)
+    assert text.splitlines()[0] == ",".join(HEADER + ["label"])
     back = pd.read_csv(io.StringIO(text))
-    assert list(back.columns) == HEADER and len(back) == len(df)
+    assert list(back.columns) == HEADER + ["label"] and len(back) == len(df)
+    assert list(back["label"]) == list(df["label"])
     np.testing.assert_allclose(back[list(J_NAMES)].to_numpy(), df[list(J_NAMES)].to_numpy(),
                                atol=5e-7)
     assert list(back["record"]) == list(df["record"])
@@ -98,7 +99,7 @@ def test_render_csv_round_trips(df):
 def test_render_json(df, embedded_df):
     data = json.loads(render(df, "json"))
     assert len(data["rows"]) == len(df)
-    assert list(data["rows"][0]) == HEADER
+    assert list(data["rows"][0]) == HEADER + ["label"]
     first = df.iloc[0]
     for j in J_NAMES:
         assert data["rows"][0][j] == pytest.approx(first[j], rel=1e-9)

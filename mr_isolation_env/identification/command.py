@@ -65,7 +65,8 @@ def render(df: pd.DataFrame, fmt: str) -> str:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (see :mod:`mr_isolation_env.atomic`)."""
+    """Write ``text`` to ``path`` atomically, creating its folder (see :mod:`mr_isolation_env.atomic`)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, text)
 
 
