@@ -4,9 +4,9 @@ The 54-state plant is diagonalised once, A = V Λ V⁻¹ (27 conjugate pairs, al
 under-damped); one mode of each pair is kept, q (27, complex) with z = 2 Re(V q). The
 exact ZOH sub-step becomes q ← e^{λh} q + Γ̃_g a_g + Γ̃_f F with Γ̃ = V⁻¹ Γ, and the base
 states follow from z_b = 2 Re(V_b q). Since the predictor and corrector differ only in
-the device force, the corrected base state is the predicted one plus Γ_f,b ΔF. Voltage
-functions are re-evaluated only when a device's lagged voltage changes (they are cached
-per lane and device), and lanes run in parallel (numba ``prange``).
+the device force, the corrected base state is the predicted one plus Γ_f,b ΔF. The device side
+of each sub-step is literally the plain kernel's (``kernel.devices_*``), and lanes run
+in parallel (numba ``prange``).
 
 The result equals the plain kernel's to rounding (tests: within 1e-8 relative).
 """
@@ -19,8 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .damper import _kw, _kxd, _n, _rho, _sigma, predict_w_from
-from .kernel import N_DEV, corrected_w, lag, start_power
+from .kernel import N_DEV, devices_correct, devices_predict, devices_start, devices_step_params
 
 
 @dataclass(frozen=True)
@@ -77,69 +76,32 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
         if not active[l]:
             continue
         qp = np.empty(nm, dtype=np.complex128)
-        f0 = np.empty(3)
-        df = np.empty(3)
+        f0 = np.zeros(3)
+        df = np.zeros(3)
         bs = np.empty(6)
         d0 = np.empty(N_DEV)
-        d1 = np.empty(N_DEV)
-        dv1 = np.empty(N_DEV)
-        rp = np.empty(N_DEV)
         awn = np.empty(N_DEV)
         if has_devices:
-            for k in range(N_DEV):
-                c = cache[l, k]
-                um = lag(u[l, k], cmd[l, k], decay_step_half)
-                if um != c[0]:
-                    c[0] = um
-                    c[1] = _rho(um, p)
-                    c[2] = _sigma(um, p)
-                    c[3] = _n(um, p)
+            devices_step_params(u[l], cmd[l], cache[l], p, decay_step_half)
         for j in range(n_sub):
             frac = (j + 0.5) / n_sub
             agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
             agy = ag0[l, 1] + frac * (ag1[l, 1] - ag0[l, 1])
-            for i in range(3):
-                f0[i] = 0.0
-                df[i] = 0.0
             if has_devices:
-                for k in range(N_DEV):
-                    c = cache[l, k]
-                    ue = lag(u[l, k], cmd[l, k], decay)
-                    if ue != c[4]:
-                        c[4] = ue
-                        c[5] = _kxd(ue, p)
-                        c[6] = _kw(ue, p)
-                    d0[k] = P[k, 0] * zb[l, 0] + P[k, 1] * zb[l, 1] + P[k, 2] * zb[l, 2]
-                    for i in range(3):
-                        f0[i] -= P[k, i] * r[l, k]
+                devices_start(u[l], cmd[l], r[l], zb[l, 0], zb[l, 1], zb[l, 2], cache[l], p, P,
+                              decay, d0, f0)
             for m in range(nm):
                 qp[m] = (lam_h[m] * q[l, m] + Gg[m, 0] * agx + Gg[m, 1] * agy
                          + Gf[m, 0] * f0[0] + Gf[m, 1] * f0[1] + Gf[m, 2] * f0[2])
             _base_states(Vb, qp, bs)
             if has_devices:
-                for k in range(N_DEV):
-                    c = cache[l, k]
-                    d1[k] = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
-                    dv1[k] = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
-                    awn[k] = start_power(w[l, k], d1[k] - d0[k], c[3])
-                    wp = w[l, k] if awn[k] < 0.0 else predict_w_from(w[l, k], awn[k], d1[k] - d0[k],
-                                                                     c[1], c[2])
-                    rp[k] = p[0] * d1[k] + c[5] * dv1[k] + c[6] * wp
-                for k in range(N_DEV):
-                    for i in range(3):
-                        df[i] -= P[k, i] * 0.5 * (rp[k] - r[l, k])
+                devices_predict(w[l], r[l], d0, bs, cache[l], p, P, awn, df)
             for m in range(nm):
                 q[l, m] = qp[m] + Gf[m, 0] * df[0] + Gf[m, 1] * df[1] + Gf[m, 2] * df[2]
             for i in range(6):
                 zb[l, i] = bs[i] + Gfb[i, 0] * df[0] + Gfb[i, 1] * df[1] + Gfb[i, 2] * df[2]
             if has_devices:
-                for k in range(N_DEV):
-                    c = cache[l, k]
-                    d1k = P[k, 0] * zb[l, 0] + P[k, 1] * zb[l, 1] + P[k, 2] * zb[l, 2]
-                    dv1k = P[k, 0] * zb[l, 3] + P[k, 1] * zb[l, 4] + P[k, 2] * zb[l, 5]
-                    w[l, k] = corrected_w(w[l, k], awn[k], d1k - d0[k], c[1], c[2], c[3], w_step)
-                    r[l, k] = p[0] * d1k + c[5] * dv1k + c[6] * w[l, k]
-                    u[l, k] = c[4]
+                devices_correct(w[l], r[l], u[l], d0, zb[l], cache[l], p, P, awn, w_step)
 
 
 def _outputs_lanes_modal(q, zb, r, Cb, Cm, rows_m, Dr, y):

@@ -69,66 +69,98 @@ def corrected_w(w, awn, dd, rho, sig, n, w_step):
     return advance_w_from(w, awn, dd, rho, sig, n, w_step)
 
 
+# The device side of one sub-step, shared by this kernel and the modal one. ``cache``
+# (16, 7) holds per device [u at the step's midpoint, ρ, σ, n, u at the sub-step's end,
+# κ_ẋ, κ_w]; voltage functions are re-evaluated only when those voltages change.
 @njit(cache=True)
-def predicted_forces(w, r, d0, d1, dv1, um, ue, p, awn, out):
-    """Heun predictor: end forces r_pred (kN) from one Euler step of w (step-mid voltage um)."""
+def devices_step_params(u, cmd, cache, p, decay_step_half):
+    """ρ, σ, n at the lagged voltage of the control step's midpoint."""
     for k in range(N_DEV):
-        n = _n(um[k], p)
-        awn[k] = start_power(w[k], d1[k] - d0[k], n)
-        wp = w[k] if awn[k] < 0.0 else predict_w_from(w[k], awn[k], d1[k] - d0[k], _rho(um[k], p),
-                                                       _sigma(um[k], p))
-        out[k] = p[0] * d1[k] + _kxd(ue[k], p) * dv1[k] + _kw(ue[k], p) * wp
+        c = cache[k]
+        um = lag(u[k], cmd[k], decay_step_half)
+        if um != c[0]:
+            c[0] = um
+            c[1] = _rho(um, p)
+            c[2] = _sigma(um, p)
+            c[3] = _n(um, p)
 
 
 @njit(cache=True)
-def corrected_devices(w, r, d0, d1, dv1, um, ue, p, awn, w_step):
-    """Corrector: advance w over the corrected stroke (step-mid voltage um), end force at ue."""
+def devices_start(u, cmd, r, b0, b1, b2, cache, p, P, decay, d0, f0):
+    """Sub-step start: end voltage (κ_ẋ, κ_w), strokes d0 and the force on the base f0 = −Pᵀr."""
+    for i in range(3):
+        f0[i] = 0.0
     for k in range(N_DEV):
-        w[k] = corrected_w(w[k], awn[k], d1[k] - d0[k], _rho(um[k], p), _sigma(um[k], p),
-                           _n(um[k], p), w_step)
-        r[k] = p[0] * d1[k] + _kxd(ue[k], p) * dv1[k] + _kw(ue[k], p) * w[k]
+        c = cache[k]
+        ue = lag(u[k], cmd[k], decay)
+        if ue != c[4]:
+            c[4] = ue
+            c[5] = _kxd(ue, p)
+            c[6] = _kw(ue, p)
+        d0[k] = P[k, 0] * b0 + P[k, 1] * b1 + P[k, 2] * b2
+        for i in range(3):
+            f0[i] -= P[k, i] * r[k]
 
 
 @njit(cache=True)
-def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, decay_step_half,
-               n_sub, has_devices, w_step):
+def devices_predict(w, r, d0, bs, cache, p, P, awn, df):
+    """Heun predictor from the predicted base states bs (6): df = −Pᵀ (r_pred − r)/2."""
+    for i in range(3):
+        df[i] = 0.0
+    for k in range(N_DEV):
+        c = cache[k]
+        d1 = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
+        dv1 = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
+        awn[k] = start_power(w[k], d1 - d0[k], c[3])
+        wp = w[k] if awn[k] < 0.0 else predict_w_from(w[k], awn[k], d1 - d0[k], c[1], c[2])
+        rp = p[0] * d1 + c[5] * dv1 + c[6] * wp
+        for i in range(3):
+            df[i] -= P[k, i] * 0.5 * (rp - r[k])
+
+
+@njit(cache=True)
+def devices_correct(w, r, u, d0, b, cache, p, P, awn, w_step):
+    """Corrector: w over the corrected stroke, end force and voltage, from base states b (6)."""
+    for k in range(N_DEV):
+        c = cache[k]
+        d1 = P[k, 0] * b[0] + P[k, 1] * b[1] + P[k, 2] * b[2]
+        dv1 = P[k, 0] * b[3] + P[k, 1] * b[4] + P[k, 2] * b[5]
+        w[k] = corrected_w(w[k], awn[k], d1 - d0[k], c[1], c[2], c[3], w_step)
+        r[k] = p[0] * d1 + c[5] * dv1 + c[6] * w[k]
+        u[k] = c[4]
+
+
+@njit(cache=True)
+def step_lanes(z, w, u, r, cache, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay,
+               decay_step_half, n_sub, has_devices, w_step):
     """Advance every active lane by one control step, in place.
 
     z (L,54) state; w (L,16) hysteretic variables; u (L,16) effective voltages;
-    r (L,16) resisting forces (kN); cmd (L,16) commands in [0, 1] (checked by caller);
+    r (L,16) resisting forces (kN); cache (L,16,7) voltage-function cache;
+    cmd (L,16) commands in [0, 1] (checked by caller);
     ag0, ag1 (L,2) ground acceleration at the start and end of the step (m/s²).
     """
     L = z.shape[0]
     ns = z.shape[1]
     zn = np.empty(ns)
-    f0 = np.empty(3)
-    df = np.empty(3)
+    f0 = np.zeros(3)
+    df = np.zeros(3)
     bs = np.empty(6)
+    b = np.empty(6)
     d0 = np.empty(N_DEV)
-    d1 = np.empty(N_DEV)
-    dv1 = np.empty(N_DEV)
-    rp = np.empty(N_DEV)
-    um = np.empty(N_DEV)
-    ue = np.empty(N_DEV)
     awn = np.empty(N_DEV)
     for l in range(L):
         if not active[l]:
             continue
-        for k in range(N_DEV):
-            um[k] = lag(u[l, k], cmd[l, k], decay_step_half)
+        if has_devices:
+            devices_step_params(u[l], cmd[l], cache[l], p, decay_step_half)
         for j in range(n_sub):
             frac = (j + 0.5) / n_sub
             agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
             agy = ag0[l, 1] + frac * (ag1[l, 1] - ag0[l, 1])
-            for i in range(3):
-                f0[i] = 0.0
-                df[i] = 0.0
             if has_devices:
-                for k in range(N_DEV):
-                    ue[k] = lag(u[l, k], cmd[l, k], decay)
-                    d0[k] = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
-                    for i in range(3):
-                        f0[i] -= P[k, i] * r[l, k]  # generalised force on the base, −Pᵀ r
+                devices_start(u[l], cmd[l], r[l], z[l, 24], z[l, 25], z[l, 26], cache[l], p, P,
+                              decay, d0, f0)
                 for q in range(6):  # predictor on the 6 base states
                     row = 24 + q if q < 3 else 48 + q
                     acc = Gg[row, 0] * agx + Gg[row, 1] * agy
@@ -137,13 +169,7 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
                     for c in range(ns):
                         acc += Phi[row, c] * z[l, c]
                     bs[q] = acc
-                for k in range(N_DEV):
-                    d1[k] = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
-                    dv1[k] = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
-                predicted_forces(w[l], r[l], d0, d1, dv1, um, ue, p, awn, rp)
-                for k in range(N_DEV):
-                    for i in range(3):
-                        df[i] -= P[k, i] * 0.5 * (rp[k] - r[l, k])
+                devices_predict(w[l], r[l], d0, bs, cache[l], p, P, awn, df)
             for row in range(ns):  # corrector: F_avg = f0 + df
                 acc = Gg[row, 0] * agx + Gg[row, 1] * agy
                 for i in range(3):
@@ -154,12 +180,10 @@ def step_lanes(z, w, u, r, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, decay, deca
             for row in range(ns):
                 z[l, row] = zn[row]
             if has_devices:
-                for k in range(N_DEV):
-                    d1[k] = P[k, 0] * z[l, 24] + P[k, 1] * z[l, 25] + P[k, 2] * z[l, 26]
-                    dv1[k] = P[k, 0] * z[l, 51] + P[k, 1] * z[l, 52] + P[k, 2] * z[l, 53]
-                corrected_devices(w[l], r[l], d0, d1, dv1, um, ue, p, awn, w_step)
-                for k in range(N_DEV):
-                    u[l, k] = ue[k]
+                for i in range(3):
+                    b[i] = z[l, 24 + i]
+                    b[3 + i] = z[l, 51 + i]
+                devices_correct(w[l], r[l], u[l], d0, b, cache[l], p, P, awn, w_step)
 
 
 @njit(cache=True)

@@ -106,9 +106,9 @@ class Simulator:
                              self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
                              self.w_step)
         else:
-            step_lanes(self._z, self.w, self.u, self.r, commands, ag0, ag1, act, self._Phi,
-                       self._Gg, self._Gf, self._P, self._p, self._decay, self._decay_step_half,
-                       self.n_sub, self.model.with_devices, self.w_step)
+            step_lanes(self._z, self.w, self.u, self.r, self._cache, commands, ag0, ag1, act,
+                       self._Phi, self._Gg, self._Gf, self._P, self._p, self._decay,
+                       self._decay_step_half, self.n_sub, self.model.with_devices, self.w_step)
 
     def outputs(self) -> np.ndarray:
         """Current response samples (L, N_OUTPUTS); a view overwritten by the next call."""
