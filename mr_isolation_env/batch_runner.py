@@ -17,7 +17,7 @@ from .damper import W_STEP
 from .model import N_DEVICES, BuildingModel
 from .observation import OBS_BOUND, Sensors, source_index
 from .running_criteria import N_ACC, observe_lanes, peaks_from_running
-from .simulation import DT, N_SUB, Simulator, _check_ground
+from .simulation import DT, N_SUB, Simulator, padded_grounds
 
 
 def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
@@ -30,15 +30,8 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
     Same stepping, observation and command conventions as ``simulate_batch``; lanes past
     their record's end are frozen. ``progress(n)`` is called every 500 steps.
     """
-    grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
-    L = len(grounds)
-    if L == 0:
-        raise ValueError("run_peaks_batch needs at least one record")
-    lengths = np.array([g.shape[0] for g in grounds])
-    n_max = int(lengths.max())
-    G = np.zeros((n_max, L, 2))
-    for i, g in enumerate(grounds):
-        G[: len(g), i] = g
+    G, lengths = padded_grounds(grounds, "run_peaks_batch")
+    n_max, L = G.shape[:2]
     sim = Simulator(model, L, dt, n_sub, w_step)
     sensors = sensors or Sensors()
     sensors.reset()

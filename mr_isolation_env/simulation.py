@@ -177,6 +177,18 @@ def _check_ground(ground: np.ndarray, what: str = "ground") -> np.ndarray:
     return ground
 
 
+def padded_grounds(grounds: list[np.ndarray], who: str) -> tuple[np.ndarray, np.ndarray]:
+    """Check records and stack them time-major, zero-padded: (G (n_max, L, 2), lengths (L,))."""
+    grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
+    if not grounds:
+        raise ValueError(f"{who} needs at least one record")
+    lengths = np.array([g.shape[0] for g in grounds])
+    G = np.zeros((int(lengths.max()), len(grounds), 2))
+    for i, g in enumerate(grounds):
+        G[: len(g), i] = g
+    return G, lengths
+
+
 def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Policy | None = None,
                    *, sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
                    w_step: float = W_STEP, labels: list[str] | None = None,
@@ -190,15 +202,8 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
     ``policy=None`` (or a model without devices) applies zero commands. ``progress(n)``
     is called every 500 steps with the number of steps just done.
     """
-    grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
-    L = len(grounds)
-    if L == 0:
-        raise ValueError("simulate_batch needs at least one record")
-    lengths = np.array([g.shape[0] for g in grounds])
-    n_max = int(lengths.max())
-    G = np.zeros((L, n_max, 2))
-    for i, g in enumerate(grounds):
-        G[i, : len(g)] = g
+    G, lengths = padded_grounds(grounds, "simulate_batch")
+    n_max, L = G.shape[:2]
     sim = Simulator(model, L, dt, n_sub, w_step, fast)
     sensors = sensors or Sensors()
     sensors.reset()
@@ -213,14 +218,14 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
         y[:, k] = yk
         volt[:, k] = sim.u
         if controlled:
-            obs = sensors.measure(yk, G[:, k], sim.u)
+            obs = sensors.measure(yk, G[k], sim.u)
             c = np.asarray(policy(obs), dtype=float).reshape(L, N_DEVICES)
             if not np.all(np.isfinite(c[active])):
                 raise ValueError(f"policy returned non-finite commands at step {k}")
             np.clip(c, 0.0, 1.0, out=cmd)
         cmd_hist[:, k] = cmd
         np.less(k + 1, lengths, out=active)
-        sim.step(cmd, G[:, k], G[:, k + 1], active)
+        sim.step(cmd, G[k], G[k + 1], active)
         if progress is not None and (k + 1) % 500 == 0:
             progress(500)
     if progress is not None:
@@ -232,7 +237,8 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
     out = []
     for i, n in enumerate(lengths):
         cmd_hist[i, n - 1] = cmd_hist[i, max(n - 2, 0)]
-        out.append(ResponseHistory(y=y[i, :n], ground=grounds[i], dt=dt, voltage=volt[i, :n],
+        out.append(ResponseHistory(y=y[i, :n], ground=np.ascontiguousarray(G[:n, i]), dt=dt,
+                                   voltage=volt[i, :n],
                                    command=cmd_hist[i, :n], with_devices=model.with_devices,
                                    label=labels[i]))
     return out
