@@ -142,6 +142,8 @@ SAT_TOL = 1e-12
 #: strokes with ρ|Δd| up to this (and |w| ≥ TAYLOR_MIN_W) use a 3rd-order Taylor step
 X_TAYLOR = 0.01
 TAYLOR_MIN_W = 0.1
+#: within this of saturation, moving towards it, w follows the closed form below
+E_ASYMPTOTIC = 1e-3
 
 
 @njit(cache=True)
@@ -149,10 +151,11 @@ def advance_w_params(w, dd, rho, sig, n, w_step):
     """Integrate w over a stroke ``dd`` (m) with parameters ρ (1/m), σ, n held.
 
     Classical RK4 in m = ceil(ρ|Δd| / w_step) equal sub-steps, clipped to [−1, 1].
-    Shortcuts, both far below the RK4 error: a stroke in the direction w is already
-    saturated in (|w| ≥ 1 − SAT_TOL) leaves w unchanged; a short stroke (ρ|Δd| ≤ X_TAYLOR)
-    away from w = 0 (where |w|^n is not smooth) takes one third-order Taylor step,
-    local error ~ (ρ|Δd|)⁴/24 ≤ 4e-10.
+    Shortcuts, all far below the RK4 error: a stroke in the direction w is already
+    saturated in (|w| ≥ 1 − SAT_TOL) leaves w unchanged; within E_ASYMPTOTIC of
+    saturation and moving towards it, the closed-form solution of the second-order
+    expansion (error < 1e-10); a short stroke (ρ|Δd| ≤ X_TAYLOR) away from w = 0 (where
+    |w|^n is not smooth) takes one third-order Taylor step, local error ≤ 4e-10.
     """
     aw = abs(w)
     return advance_w_from(w, aw**n if aw > 0.0 else 0.0, dd, rho, sig, n, w_step)
@@ -167,6 +170,14 @@ def advance_w_from(w, awn, dd, rho, sig, n, w_step):
     x = rho * abs(dd)
     aw = abs(w)
     sw = 1.0 if w > 0.0 else (-1.0 if w < 0.0 else 0.0)
+    e0 = 1.0 - aw
+    if s * sw > 0.0 and e0 <= E_ASYMPTOTIC:
+        # near saturation, moving towards it: e = 1 − |w| obeys de/dx = −(1 − (1 − e)^n)
+        # = −n e + a e² + O(e³), a = n(n − 1)/2 (x = ρ|Δd|); the Bernoulli equation
+        # de/dx = −n e + a e² is solved exactly (neglected term < 0.05 e³: error < 1e-10)
+        k = np.exp(-n * x)
+        e = e0 * k / (1.0 - 0.5 * (n - 1.0) * e0 * (1.0 - k))
+        return sw * (1.0 - e)
     if x <= X_TAYLOR and aw >= TAYLOR_MIN_W:
         c = -1.0 if s * sw > 0.0 else 2.0 * sig - 1.0  # dw/dd = ρ (1 + c |w|^n) on this branch
         g = 1.0 + c * awn
