@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .building import BEARING_XY_M, DEVICE_LOCATIONS_XY_M
-from .responses import OUTPUTS, ResponseHistory
+from .responses import OUTPUTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .env import MRBaseIsolationEnv
@@ -84,23 +84,6 @@ def save_figure(fig, path: str | Path) -> Path:
         return write_atomic_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     finally:
         plt.close(fig)
-
-
-def hysteresis_figure(histories: dict[str, ResponseHistory], device: int = 0):
-    """Force–stroke and force–velocity loops of one device for several histories."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
-    for label, h in histories.items():
-        axes[0].plot(h["stroke"][:, device], -h["force"][:, device], lw=0.7, label=label)
-        axes[1].plot(h["stroke_vel"][:, device], -h["force"][:, device], lw=0.7, label=label)
-    axes[0].set_xlabel("stroke d (m)")
-    axes[1].set_xlabel("velocity ḋ (m/s)")
-    for ax in axes:
-        ax.set_ylabel("resisting force r (kN)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    return fig
 
 
 def damper_loops_figure(voltages=(0.0, 0.5, 1.0), amplitude: float = 0.5, freq: float = 0.25):

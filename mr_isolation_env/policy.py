@@ -8,7 +8,7 @@ layout — never the simulator's hidden state.
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -22,10 +22,3 @@ class Policy(Protocol):
     def reset(self) -> None: ...
 
     def act(self, observation: np.ndarray) -> np.ndarray: ...
-
-
-def from_env_or_call(factory: Any, env: Any) -> Policy:
-    """Build a policy from a class/factory with ``from_env`` or a plain callable(env)."""
-    if hasattr(factory, "from_env"):
-        return factory.from_env(env)
-    return factory(env)
