@@ -59,11 +59,12 @@ def test_reconstructed_drift_and_acceleration_known_gap(reconstructed_vs_exact):
     """The uncoupled shear-chain reconstruction cannot reach 5 % on drift (see docs/physics.md).
 
     The published ω² force a soft first storey in any shear chain (the exact model gets its
-    low frequencies from x–y–θ coupling instead), so first-storey drift is ~1.5–2.2× the
-    exact model's and floor acceleration differs by up to ~25 %. This test pins the gap so
+    low frequencies from x–y–θ coupling instead), so peak drift is 1.7–2.4× the
+    exact model's and peak floor acceleration 0.76–0.98 of it. This test pins the gap so
     a change in either model shows up; issue 2's 5 % target for these two is not met.
     """
     drift = np.array([r[3] for r in reconstructed_vs_exact])
     acc = np.array([r[4] for r in reconstructed_vs_exact])
-    assert np.all((drift > 1.2) & (drift < 2.6)), drift.round(3)
-    assert np.all(np.abs(acc - 1) < 0.3), acc.round(3)
+    # measured: drift 1.72–2.44, acceleration 0.76–0.98
+    assert np.all((drift > 1.6) & (drift < 2.6)), drift.round(3)
+    assert np.all((acc > 0.7) & (acc < 1.05)), acc.round(3)
