@@ -103,6 +103,16 @@ class MRBaseIsolationEnv(gym.Env):
         if unknown:
             raise ValueError(f"reward_weights: unknown keys {sorted(unknown)}; valid: {list(J_NAMES)}")
         self._weights = np.array([float(w.get(j, 0.0)) for j in J_NAMES])
+        if not np.all(np.isfinite(self._weights)):
+            raise ValueError(f"reward_weights must be finite, got {w}")
+        limit = cfg["stroke_limit"]
+        if limit is not None and not (np.isfinite(limit) and limit > 0):
+            raise ValueError(f"stroke_limit must be None or a positive distance (m), got {limit}")
+        intensity = cfg["intensity"]
+        lims = intensity if isinstance(intensity, (tuple, list)) else (intensity,)
+        if len(lims) not in (1, 2) or not all(np.isfinite(x) and x > 0 for x in lims) or \
+                (len(lims) == 2 and lims[0] > lims[1]):
+            raise ValueError(f"intensity must be a positive number or a (low, high) range, got {intensity}")
         self.action_space = spaces.Box(0.0, 1.0, (N_DEVICES,), np.float32)
         n = self.observation_layout.size
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)

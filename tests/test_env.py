@@ -200,3 +200,21 @@ def test_noise_level_matches_config():
         diffs.append(o - c)
     # noise RMS = 0.05 × scale, i.e. 0.05 in scaled units
     assert np.std(np.array(diffs)) == pytest.approx(0.05, rel=0.05)
+
+
+@pytest.mark.parametrize("cfg, match", [({"stroke_limit": -1.0}, "stroke_limit"),
+                                        ({"intensity": (2.0, 1.0)}, "intensity"),
+                                        ({"intensity": 0.0}, "intensity"),
+                                        ({"reward_weights": {"J1": float("nan")}}, "finite"),
+                                        ({"reward_weights": {"J10": 1.0}}, "J10"),
+                                        ({"n_sub": 0}, "n_sub"),
+                                        ({"observation": ("base_disp", "nope")}, "nope")])
+def test_bad_config_is_rejected(cfg, match):
+    with pytest.raises(ValueError, match=match):
+        MRBaseIsolationEnv(cfg)
+
+
+def test_intensity_range_is_drawn():
+    e = MRBaseIsolationEnv({"intensity": (0.5, 1.5)})
+    seen = {e.reset(seed=s)[1]["intensity"] for s in range(5)}
+    assert len(seen) == 5 and all(0.5 <= x <= 1.5 for x in seen)
