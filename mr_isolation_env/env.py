@@ -23,7 +23,6 @@ Default weights (:data:`DEFAULT_REWARD_WEIGHTS`): 1/7 on J1–J5, J7, J8 and 0 o
 from __future__ import annotations
 
 import copy
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -34,6 +33,7 @@ from .building import resolve_superstructure
 from .criteria import J_NAMES, TERM_NAMES
 from .damper import DEFAULT_ETA, DamperParameters
 from .ground_motions import ORIENTATIONS, get_record, load_suite
+from .kernel import clip_commands
 from .model import N_DEVICES, BuildingModel, ControlModel
 from .observation import OBS_BOUND, ObservationLayout, Sensors, source_index
 from .responses import N_OUTPUTS, ResponseHistory
@@ -196,16 +196,14 @@ class MRBaseIsolationEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._k >= self._ground.shape[0] - 1:
             raise RuntimeError("episode has ended (truncated at the record's end); call reset()")
-        a = np.asarray(action, dtype=float)
+        a = np.asarray(action, dtype=np.float64)
         if a.shape != (N_DEVICES,):
             raise ValueError(f"action must have shape ({N_DEVICES},), got {a.shape}")
-        if not math.isfinite(a.sum()):
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            if bad:
-                raise ValueError(f"action has non-finite values at indices {bad}")
         k = self._k
         cmd = self._cmd[k:k + 1]
-        np.minimum(np.maximum(a, 0.0), 1.0, out=cmd[0])
+        if clip_commands(a.reshape(1, N_DEVICES), cmd) >= 0:
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"action has non-finite values at indices {bad}")
         g = self._ground
         self.simulator.step(cmd, g[k:k + 1], g[k + 1:k + 2])
         self._k = k = k + 1

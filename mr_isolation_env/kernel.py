@@ -201,3 +201,17 @@ def outputs_lanes(z, r, Cz, Dr, y):
             for k in range(nd):
                 acc += Dr[i, k] * r[l, k]
             y[l, i] = acc
+
+
+@njit(cache=True)
+def clip_commands(raw, out):
+    """out = raw clipped to [0, 1] (the driver saturates); returns the flat index of the
+    first non-finite entry, or −1 (then ``out`` is complete)."""
+    L, n = raw.shape
+    for l in range(L):
+        for k in range(n):
+            v = raw[l, k]
+            if not np.isfinite(v):
+                return l * n + k
+            out[l, k] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+    return -1

@@ -26,6 +26,7 @@ from gymnasium.vector.utils import batch_space
 from .criteria import J_NAMES, TERM_NAMES
 from .env import MRBaseIsolationEnv
 from .ground_motions import get_record, load_suite
+from .kernel import clip_commands
 from .model import N_DEVICES
 from .observation import OBS_BOUND, source_index
 from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
@@ -72,6 +73,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         self._obs_src = source_index(t.observation_layout)
         self._inv_scale = 1.0 / t.observation_layout.scale
         self._obs = np.zeros((L, t.observation_layout.size))
+        self._cmd = np.zeros((L, N_DEVICES))
         self._norm = np.ones((L, 8))
         self._acc = np.zeros((L, N_ACC))
         self._terms = np.zeros((L, len(TERM_NAMES)))
@@ -185,16 +187,15 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         return self.sensors.postprocess(self._obs.copy(), self._np_random, restart)
 
     def step(self, actions):
-        a = np.asarray(actions, dtype=float)
+        a = np.ascontiguousarray(actions, dtype=np.float64)
         L = self.num_envs
         if a.shape != (L, N_DEVICES):
             raise ValueError(f"actions must have shape ({L}, {N_DEVICES}), got {a.shape}")
-        if not np.isfinite(a.sum()):
+        cmd = self._cmd
+        if clip_commands(a, cmd) >= 0:
             bad = ~np.isfinite(a)
-            if bad.any():
-                raise ValueError("actions have non-finite values at (lane, device) "
-                                 f"{np.argwhere(bad).tolist()[:8]}")
-        cmd = np.minimum(np.maximum(a, 0.0), 1.0)
+            raise ValueError("actions have non-finite values at (lane, device) "
+                             f"{np.argwhere(bad).tolist()[:8]}")
         mode = self.metadata["autoreset_mode"]
         restart = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else np.zeros(L, bool)
         if restart.any():
