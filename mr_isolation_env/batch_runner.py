@@ -17,7 +17,7 @@ from .damper import W_STEP
 from .model import N_DEVICES, BuildingModel
 from .observation import OBS_BOUND, Sensors, source_index
 from .running_criteria import N_ACC, observe_lanes, peaks_from_running
-from .simulation import DT, N_SUB, Simulator, padded_grounds
+from .simulation import DT, N_SUB, Simulator, padded_grounds, policy_commands, report_progress
 
 
 def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
@@ -61,14 +61,8 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
             break
         if controlled:
             o = obs if sensors.passthrough else sensors.postprocess(obs.copy(), rng)
-            c = np.asarray(policy(o.astype(np.float32)), dtype=float).reshape(L, N_DEVICES)
-            if not np.isfinite(c.sum()):
-                raise ValueError(f"policy returned non-finite commands at step {k}")
-            np.minimum(np.maximum(c, 0.0), 1.0, out=cmd)
+            policy_commands(policy, o.astype(np.float32), cmd, k)
         np.less(k + 1, lengths, out=active)
         sim.step(cmd, G[k], G[k + 1], active)
-        if progress is not None and (k + 1) % 500 == 0:
-            progress(500)
-    if progress is not None:
-        progress((n_max - 1) % 500)
+        report_progress(progress, k, n_max)
     return [peaks_from_running(acc[i]) for i in range(L)]

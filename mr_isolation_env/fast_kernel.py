@@ -19,7 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .kernel import N_DEV, devices_correct, devices_predict, devices_start, devices_step_params
+from .kernel import (
+    N_DEV,
+    devices_correct,
+    devices_predict,
+    devices_start,
+    devices_step_params,
+    ground_mid,
+)
 
 
 @dataclass(frozen=True)
@@ -84,9 +91,7 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
         if has_devices:
             devices_step_params(u[l], cmd[l], cache[l], p, decay_step_half)
         for j in range(n_sub):
-            frac = (j + 0.5) / n_sub
-            agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
-            agy = ag0[l, 1] + frac * (ag1[l, 1] - ag0[l, 1])
+            agx, agy = ground_mid(ag0, ag1, l, j, n_sub)
             if has_devices:
                 devices_start(u[l], cmd[l], r[l], zb[l, 0], zb[l, 1], zb[l, 2], cache[l], p, P,
                               decay, d0, f0)

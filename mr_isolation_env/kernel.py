@@ -44,6 +44,13 @@ N_DEV = 16
 
 
 @njit(cache=True, inline="always")
+def ground_mid(ag0, ag1, l, j, n_sub):
+    """Ground acceleration (x, y) of lane l at the midpoint of sub-step j (linear in time)."""
+    frac = (j + 0.5) / n_sub
+    return (ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0]), ag0[l, 1] + frac * (ag1[l, 1] - ag0[l, 1]))
+
+
+@njit(cache=True, inline="always")
 def lag(u, vc, decay):
     """Exact driver-lag update with snapping (SPEC §2)."""
     x = vc + (u - vc) * decay
@@ -155,9 +162,7 @@ def step_lanes(z, w, u, r, cache, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, deca
         if has_devices:
             devices_step_params(u[l], cmd[l], cache[l], p, decay_step_half)
         for j in range(n_sub):
-            frac = (j + 0.5) / n_sub
-            agx = ag0[l, 0] + frac * (ag1[l, 0] - ag0[l, 0])
-            agy = ag0[l, 1] + frac * (ag1[l, 1] - ag0[l, 1])
+            agx, agy = ground_mid(ag0, ag1, l, j, n_sub)
             if has_devices:
                 devices_start(u[l], cmd[l], r[l], z[l, 24], z[l, 25], z[l, 26], cache[l], p, P,
                               decay, d0, f0)

@@ -23,7 +23,7 @@ from .fast_kernel import (
     step_lanes_modal,
     step_lanes_modal_parallel,
 )
-from .kernel import outputs_lanes, step_lanes
+from .kernel import clip_commands, outputs_lanes, step_lanes
 from .model import N_DEVICES, N_STATE, BuildingModel
 from .observation import Sensors
 from .responses import N_OUTPUTS, ResponseHistory, output_maps
@@ -177,6 +177,24 @@ def _check_ground(ground: np.ndarray, what: str = "ground") -> np.ndarray:
     return ground
 
 
+def policy_commands(policy: Callable[[np.ndarray], np.ndarray], obs: np.ndarray,
+                    out: np.ndarray, k: int) -> None:
+    """Call a batch policy and write its commands, clipped to [0, 1], into ``out`` (L, 16)."""
+    c = np.ascontiguousarray(policy(obs), dtype=np.float64).reshape(out.shape)
+    if clip_commands(c, out) >= 0:
+        raise ValueError(f"policy returned non-finite commands at step {k}")
+
+
+def report_progress(progress: Callable[[int], None] | None, k: int, n_max: int) -> None:
+    """Tell ``progress`` about every 500 steps done, and the remainder at the last step."""
+    if progress is None:
+        return
+    if (k + 1) % 500 == 0:
+        progress(500)
+    elif k + 1 == n_max - 1:
+        progress((n_max - 1) % 500)
+
+
 def padded_grounds(grounds: list[np.ndarray], who: str) -> tuple[np.ndarray, np.ndarray]:
     """Check records and stack them time-major, zero-padded: (G (n_max, L, 2), lengths (L,))."""
     grounds = [_check_ground(g, f"ground[{i}]") for i, g in enumerate(grounds)]
@@ -219,17 +237,11 @@ def simulate_batch(model: BuildingModel, grounds: list[np.ndarray], policy: Poli
         volt[:, k] = sim.u
         if controlled:
             obs = sensors.measure(yk, G[k], sim.u)
-            c = np.asarray(policy(obs), dtype=float).reshape(L, N_DEVICES)
-            if not np.all(np.isfinite(c[active])):
-                raise ValueError(f"policy returned non-finite commands at step {k}")
-            np.clip(c, 0.0, 1.0, out=cmd)
+            policy_commands(policy, obs, cmd, k)
         cmd_hist[:, k] = cmd
         np.less(k + 1, lengths, out=active)
         sim.step(cmd, G[k], G[k + 1], active)
-        if progress is not None and (k + 1) % 500 == 0:
-            progress(500)
-    if progress is not None:
-        progress((n_max - 1) % 500)
+        report_progress(progress, k, n_max)
     y[:, n_max - 1] = sim.outputs()
     volt[:, n_max - 1] = sim.u
     sim.check_finite()
