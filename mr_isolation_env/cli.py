@@ -127,7 +127,8 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
              orientation: Orient = typer.Option(Orient.both, "--orientation"),
              fmt: Fmt = typer.Option(Fmt.table, "--format", help="table, csv, json or markdown"),
              out: Optional[Path] = typer.Option(None, "--out", help="write the results here (atomically)"),
-             plots: Optional[Path] = typer.Option(None, "--plots", help="also write figures to this folder"),
+             plots: Optional[Path] = typer.Option(None, "--plots", help="also write the figures of "
+                                                  "El Centro (first orientation asked) to this folder"),
              intensity: float = typer.Option(1.0, "--intensity", min=1e-6),
              suite: str = typer.Option("benchmark", "--suite")) -> None:
     """J1–J9 tables of the baselines (thesis Tables 5.1/5.2) on a suite of records."""
@@ -156,7 +157,8 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
     if plots is not None:
         from .figures import write_case_figures
 
-        write_case_figures(plots, factories, records_dir=records, structure=structure)
+        write_case_figures(plots, factories, records_dir=records, structure=structure,
+                           record="El Centro", orientation=orients[0])
 
 
 @app.command()

@@ -249,3 +249,14 @@ def test_evaluate_default_table_shows_whole_values(default_run):
     out = default_run.stdout
     # 2 orientations × (7 records × 4 policies + 4 means) rows × 9 values, all as d.ddd
     assert len(re.findall(r"\d\.\d{3}", out)) >= 2 * 32 * 9
+
+
+def test_evaluate_plots_option_writes_figures(records_dir, tmp_path):
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact",
+                 "--policies", "hierarchical", "--orientation", "FP-y/FN-x", "--format", "csv",
+                 "--plots", str(tmp_path / "figs"))
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in (tmp_path / "figs").glob("*.png"))
+    assert names == ["J_bars.png", "desired_force_hierarchical.png", "device_forces_hierarchical.png",
+                     "hysteresis_hierarchical.png", "responses_hierarchical.png"]
+    assert all((tmp_path / "figs" / n).stat().st_size > 10_000 for n in names)
