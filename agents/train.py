@@ -54,7 +54,9 @@ def train(algorithm: str = "ppo", total_timesteps: int = 200_000, *, out: str | 
     model.learn(total_timesteps=total_timesteps)
     wall = time.perf_counter() - t0
     zip_path = out.with_suffix(".zip")
-    model.save(zip_path)
+    from mr_isolation_env.atomic import write_atomic_with
+
+    write_atomic_with(zip_path, lambda tmp: _save_zip(model, tmp))
     venv = env.venv.venv if hasattr(env.venv, "venv") else env
     meta = {"algorithm": algo, "total_timesteps": int(model.num_timesteps), "n_envs": n,
             "seed": seed, "hyperparams": hp, "policy": policy, "wall_s": round(wall, 2),
@@ -65,6 +67,14 @@ def train(algorithm: str = "ppo", total_timesteps: int = 200_000, *, out: str | 
     write_atomic(out.with_suffix(".json"), json.dumps(meta, indent=1))
     env.close()
     return zip_path
+
+
+def _save_zip(model, tmp: str) -> None:
+    """SB3 appends ``.zip`` to names without it; save there, then move onto ``tmp``."""
+    import os
+
+    model.save(tmp + ".zip")
+    os.replace(tmp + ".zip", tmp)
 
 
 def _jsonable(cfg: dict[str, Any]) -> dict[str, Any]:
