@@ -41,7 +41,7 @@ def hierarchical_commands(base_vel: np.ndarray, force: np.ndarray, stroke: np.nd
     L = force.shape[0]
     v = np.zeros((L, 16))
     f_d = np.zeros((L, 2))
-    seg = np.array(inverse.segments, dtype=float)
+    seg = inverse.table
     hierarchical_lanes(np.ascontiguousarray(base_vel, dtype=float), force,
                        np.ascontiguousarray(stroke, dtype=float),
                        np.ascontiguousarray(stroke_vel, dtype=float), float(zeta),

@@ -206,15 +206,9 @@ def advance_w_from(w, awn, dd, rho, sig, n, w_step):
 
 
 @njit(cache=True)
-def predict_w(w, dd, rho, sig, n):
-    """One explicit Euler step of w over ``dd`` (the predictor's estimate), clipped."""
-    aw = abs(w)
-    return predict_w_from(w, aw**n if aw > 0.0 else 0.0, dd, rho, sig)
-
-
-@njit(cache=True)
 def predict_w_from(w, awn, dd, rho, sig):
-    """:func:`predict_w` with |w|^n already known (``awn``); saturated strokes keep w."""
+    """One explicit Euler step of w over ``dd`` (the predictor's estimate), clipped, with
+    |w|^n already known (``awn``); saturated strokes keep w."""
     if dd == 0.0 or (w >= 1.0 - SAT_TOL and dd > 0.0) or (w <= -1.0 + SAT_TOL and dd < 0.0):
         return w
     s = 1.0 if dd > 0.0 else -1.0

@@ -12,6 +12,9 @@ Each segment's candidate is kept only if it lies inside that segment. Constraint
 (thesis §3.4): passivity — a device can only resist its own motion, so r*·ḋ ≤ 0 gives
 v = 0; limitation — below the v = 0 surface v = 0, above the v = 1 surface v = 1.
 ḋ = 0 exactly gives v = 0. Forces in kN, d in m, ḋ in m/s; v normalised (1 = 10 V).
+
+One compiled implementation (:func:`inverse_command_scalar`) serves both the vectorised
+API and the compiled hierarchical controller.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -48,33 +52,67 @@ class InverseModel:
         v = np.asarray(v, dtype=float)
         return self.kx * d + (self.kxd_a + self.kxd_b * v) * dv + self.kappa_w(v) * np.sign(dv)
 
+    @property
+    def table(self) -> np.ndarray:
+        """The κ_w segments as a (k, 4) array (v_low, v_high, κ_wa, κ_wb)."""
+        return np.array(self.segments, dtype=float)
+
     def command(self, r_star: np.ndarray, d: np.ndarray, dv: np.ndarray) -> np.ndarray:
         """Command v ∈ [0, 1] that makes the simplified model give resisting force r* (kN)."""
-        r_star, d, dv = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (r_star, d, dv)))
-        s = np.sign(dv)
-        base = r_star - self.kx * d - self.kxd_a * dv
-        v = np.full(r_star.shape, np.nan)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for lo, hi, a, b in self.segments:
-                cand = (base - a * s) / (self.kxd_b * dv + b * s)
-                ok = np.isnan(v) & (cand >= lo) & (cand <= hi)
-                v = np.where(ok, cand, v)
-        # limitation: outside the realisable range → the nearer surface
-        r0 = self.force(0.0, d, dv)
-        r1 = self.force(1.0, d, dv)
-        below = s * r_star <= s * r0
-        above = s * r_star >= s * r1
-        v = np.where(below, 0.0, np.where(above, 1.0, v))
-        # a target between two segments' ends (the table is not exactly continuous):
-        # take the segment boundary whose force is nearest
-        gap = np.isnan(v)
-        if gap.any():
-            bounds = np.array(sorted({lo for lo, *_ in self.segments} | {hi for _, hi, *_ in self.segments}))
-            f = np.stack([self.force(b, d, dv) for b in bounds])
-            v = np.where(gap, bounds[np.argmin(np.abs(f - r_star), axis=0)], v)
-        # passivity (and ḋ = 0): the device cannot push
-        v = np.where((r_star * dv <= 0) | (dv == 0), 0.0, v)
-        return np.clip(v, 0.0, 1.0)
+        b = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (r_star, d, dv)))
+        shape = b[0].shape
+        r_star, d, dv = (np.ascontiguousarray(a).ravel() for a in b)
+        out = np.empty(r_star.shape)
+        _commands(r_star, d, dv, self.kx, self.kxd_a, self.kxd_b, self.table, out)
+        return out.reshape(shape)
+
+
+@njit(cache=True)
+def _simplified_force(v, d, dv, kx, kxd_a, kxd_b, seg):
+    """r(v) of the simplified model with the piecewise-linear κ_w table ``seg`` (k×4)."""
+    kw = seg[seg.shape[0] - 1, 2] + seg[seg.shape[0] - 1, 3] * v
+    for i in range(seg.shape[0]):
+        if v <= seg[i, 1]:
+            kw = seg[i, 2] + seg[i, 3] * v
+            break
+    s = 1.0 if dv > 0.0 else (-1.0 if dv < 0.0 else 0.0)
+    return kx * d + (kxd_a + kxd_b * v) * dv + kw * s
+
+
+@njit(cache=True)
+def inverse_command_scalar(r_star, d, dv, kx, kxd_a, kxd_b, seg):
+    """Command in [0, 1] for resisting force r* (kN) with passivity and limitation."""
+    if dv == 0.0 or r_star * dv <= 0.0:
+        return 0.0
+    s = 1.0 if dv > 0.0 else -1.0
+    r0 = _simplified_force(0.0, d, dv, kx, kxd_a, kxd_b, seg)
+    r1 = _simplified_force(1.0, d, dv, kx, kxd_a, kxd_b, seg)
+    if s * r_star <= s * r0:
+        return 0.0
+    if s * r_star >= s * r1:
+        return 1.0
+    base = r_star - kx * d - kxd_a * dv
+    for i in range(seg.shape[0]):
+        den = kxd_b * dv + seg[i, 3] * s
+        if den != 0.0:
+            cand = (base - seg[i, 2] * s) / den
+            if seg[i, 0] <= cand <= seg[i, 1]:
+                return min(1.0, max(0.0, cand))
+    # between two segments' ends: the boundary whose force is nearest
+    best, err = 0.0, np.inf
+    for i in range(seg.shape[0]):
+        for b in (seg[i, 0], seg[i, 1]):
+            e = abs(_simplified_force(b, d, dv, kx, kxd_a, kxd_b, seg) - r_star)
+            if e < err:
+                best, err = b, e
+    return min(1.0, max(0.0, best))
+
+
+
+@njit(cache=True)
+def _commands(r_star, d, dv, kx, kxd_a, kxd_b, seg, out):
+    for i in range(r_star.shape[0]):
+        out[i] = inverse_command_scalar(r_star[i], d[i], dv[i], kx, kxd_a, kxd_b, seg)
 
 
 THESIS_INVERSE = InverseModel()
