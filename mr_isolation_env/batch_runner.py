@@ -16,7 +16,7 @@ from .criteria import ResponsePeaks
 from .damper import W_STEP
 from .model import N_DEVICES, BuildingModel
 from .observation import OBS_BOUND, Sensors, source_index
-from .running_criteria import N_ACC, observe_lanes, peaks_from_running
+from .running_criteria import N_ACC, observe_kernel, peaks_from_running
 from .simulation import DT, N_SUB, Simulator, padded_grounds, policy_commands, report_progress
 
 
@@ -48,6 +48,7 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
     controlled = model.with_devices and policy is not None
     first = np.ones(L, dtype=np.bool_)
     active = np.ones(L, dtype=np.bool_)
+    observe_lanes = observe_kernel(L)
     for k in range(n_max):
         y = sim.outputs()
         bad = observe_lanes(y, G[k], sim.u, first, active, acc, norm, weights, dt, terms, reward,

@@ -120,8 +120,8 @@ def _kw(v, p):
     if v <= p[12]:
         return p[14] + p[15] * max(v, 0.0) ** p[16]
     if v <= p[13]:
-        x = np.pi * (v - p[12]) / p[20]
-        return p[17] + p[18] * np.sin(x) + p[19] * np.sin(3.0 * x)
+        sx = np.sin(np.pi * (v - p[12]) / p[20])
+        return p[17] + sx * (p[18] + p[19] * (3.0 - 4.0 * sx * sx))  # sin 3x = sin x (3 − 4 sin² x)
     return p[21] + p[22] * v + p[23] * v**3 + p[24] * v**5
 
 
@@ -139,9 +139,16 @@ def _dw_dd(w, s, rho, sig, n):
 SAT_TOL = 1e-12
 
 
-#: strokes with ρ|Δd| up to this (and |w| ≥ TAYLOR_MIN_W) use a 3rd-order Taylor step
+#: strokes with ρ|Δd| up to this may take one 3rd-order Taylor step instead of RK4 ...
 X_TAYLOR = 0.01
-TAYLOR_MIN_W = 0.1
+#: ... when its local-error estimate TAYLOR_ERR·x⁴·|w|^{n−3} is below TAYLOR_TOL. Near
+#: w = 0 the fourth derivative of w(x) is c·n(n−1)(n−2)|w|^{n−3} (|c| ≤ 1), so the
+#: remainder is about x⁴/24 · 0.36 |w|^{n−3}; the tolerance is that estimate at
+#: x = 0.01, |w| = 0.1, and the step must also stay clear of w = 0 (x ≤ |w|/2).
+TAYLOR_ERR = 0.36 / 24.0
+TAYLOR_TOL = TAYLOR_ERR * X_TAYLOR**4 * 0.1 ** (1.44 - 3.0)
+#: below this |w| RK4 is always used (keeps the Taylor coefficients' divisions finite)
+TAYLOR_MIN_W = 1e-6
 #: within this of saturation, moving towards it, w follows the closed form below
 E_ASYMPTOTIC = 1e-3
 
@@ -154,8 +161,8 @@ def advance_w_params(w, dd, rho, sig, n, w_step):
     Shortcuts, all far below the RK4 error: a stroke in the direction w is already
     saturated in (|w| ≥ 1 − SAT_TOL) leaves w unchanged; within E_ASYMPTOTIC of
     saturation and moving towards it, the closed-form solution of the second-order
-    expansion (error < 1e-10); a short stroke (ρ|Δd| ≤ X_TAYLOR) away from w = 0 (where
-    |w|^n is not smooth) takes one third-order Taylor step, local error ≤ 4e-10.
+    expansion (error < 1e-10); a short stroke (ρ|Δd| ≤ X_TAYLOR) far enough from w = 0 (where |w|^n is not
+    smooth) takes one third-order Taylor step, estimated local error ≤ TAYLOR_TOL (~5e-9).
     """
     aw = abs(w)
     return advance_w_from(w, aw**n if aw > 0.0 else 0.0, dd, rho, sig, n, w_step)
@@ -178,7 +185,8 @@ def advance_w_from(w, awn, dd, rho, sig, n, w_step):
         k = np.exp(-n * x)
         e = e0 * k / (1.0 - 0.5 * (n - 1.0) * e0 * (1.0 - k))
         return sw * (1.0 - e)
-    if x <= X_TAYLOR and aw >= TAYLOR_MIN_W:
+    if (x <= X_TAYLOR and aw >= TAYLOR_MIN_W and 2.0 * x <= aw
+            and TAYLOR_ERR * x**4 * awn <= TAYLOR_TOL * aw * aw * aw):
         c = -1.0 if s * sw > 0.0 else 2.0 * sig - 1.0  # dw/dd = ρ (1 + c |w|^n) on this branch
         g = 1.0 + c * awn
         g1 = c * n * awn / aw * sw

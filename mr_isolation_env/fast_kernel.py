@@ -13,12 +13,12 @@ The result equals the plain kernel's to rounding (tests: within 1e-8 relative).
 
 from __future__ import annotations
 
-import types
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
 
+from .compiled import FASTMATH, renamed
 from .kernel import (
     N_DEV,
     devices_correct,
@@ -109,11 +109,16 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
                 devices_correct(w[l], r[l], u[l], d0, zb[l], cache[l], p, P, awn, w_step)
 
 
-def _outputs_lanes_modal(q, zb, r, Cb, Cm, rows_m, Dr, y):
-    """y = Cb z_b + 2 Re(Cm q) (rows ``rows_m``) + Dr r, for every lane."""
-    L = q.shape[0]
+def _outputs_lanes_modal(qf, zb, r, Cb, Cm, rows_m, Dr, y):
+    """y = Cb z_b + Cm q_f (rows ``rows_m``) + Dr r, for every lane.
+
+    ``qf`` (L, 54) is the modal state q viewed as interleaved (Re, Im) floats and ``Cm``
+    the matching real rows [Re C, −Im C] (see :func:`modal_output_rows`), so the
+    modal part 2 Re(C q) is a plain real dot product.
+    """
+    L = qf.shape[0]
     ny = Cb.shape[0]
-    nm = q.shape[1]
+    nq = qf.shape[1]
     for l in prange(L):
         for i in range(ny):
             acc = 0.0
@@ -124,25 +129,23 @@ def _outputs_lanes_modal(q, zb, r, Cb, Cm, rows_m, Dr, y):
             y[l, i] = acc
         for a in range(rows_m.shape[0]):
             acc = 0.0
-            for m in range(nm):
-                acc += Cm[a, m].real * q[l, m].real - Cm[a, m].imag * q[l, m].imag
-            y[l, rows_m[a]] += 2.0 * acc
+            for m in range(nq):
+                acc += Cm[a, m] * qf[l, m]
+            y[l, rows_m[a]] += acc
 
 
-def _renamed(f, name: str):
-    """A copy of ``f`` under another name, so numba caches its two builds separately."""
-    g = types.FunctionType(f.__code__, f.__globals__, name, f.__defaults__, f.__closure__)
-    g.__qualname__ = name
-    g.__doc__ = f.__doc__
-    return g
+def modal_output_rows(C: np.ndarray) -> np.ndarray:
+    """Real (rows, 54) matrix R with R·q_f = 2 Re(C q) for q_f = q viewed as (Re, Im) pairs."""
+    out = np.empty((C.shape[0], 2 * C.shape[1]))
+    out[:, 0::2] = 2.0 * C.real
+    out[:, 1::2] = -2.0 * C.imag
+    return np.ascontiguousarray(out)
 
 
 # one serial and one parallel build of each kernel (prange runs as range in the serial one)
 step_lanes_modal = njit(cache=True)(_step_lanes_modal)
 step_lanes_modal_parallel = njit(cache=True, parallel=True)(
-    _renamed(_step_lanes_modal, "_step_lanes_modal_parallel"))
-outputs_lanes_modal = njit(cache=True)(_outputs_lanes_modal)
-outputs_lanes_modal_parallel = njit(cache=True, parallel=True)(
-    _renamed(_outputs_lanes_modal, "_outputs_lanes_modal_parallel"))
-#: lanes from which the parallel builds are used
-PARALLEL_MIN_LANES = 8
+    renamed(_step_lanes_modal, "_step_lanes_modal_parallel"))
+outputs_lanes_modal = njit(cache=True, fastmath=FASTMATH)(_outputs_lanes_modal)
+outputs_lanes_modal_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(
+    renamed(_outputs_lanes_modal, "_outputs_lanes_modal_parallel"))

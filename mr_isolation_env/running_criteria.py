@@ -16,9 +16,10 @@ peaks; q6 = ‖Σ F_k‖ / max‖V̂_0‖; q7, q8 = (max_i‖d_i‖ / RMS d̂)²
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .criteria import J_NAMES, ResponsePeaks
+from .compiled import PARALLEL_MIN_LANES, renamed
 from .responses import OUTPUTS
 
 # accumulator layout (per lane)
@@ -43,6 +44,80 @@ def normaliser(u: ResponsePeaks) -> np.ndarray:
     return np.array([u.V0, u.V1, u.iso, u.drift, u.acc, u.iso_rms, u.acc_rms, u.input_energy])
 
 
+@njit(cache=True, inline="always")
+def _accumulate_lane(l, y, ag, first, acc, norm, weights, dt, terms, reward):
+    """Fold lane l's sample into its accumulator (see :func:`accumulate_lanes`)."""
+    a = acc[l]
+    if first[l]:
+        for i in range(N_ACC):
+            a[i] = 0.0
+    yl = y[l]
+    v0 = np.sqrt(yl[_V0] * yl[_V0] + yl[_V0 + 1] * yl[_V0 + 1])
+    v1 = np.sqrt(yl[_V1] * yl[_V1] + yl[_V1 + 1] * yl[_V1 + 1])
+    iso2 = 0.0
+    acm2 = 0.0
+    dr2 = 0.0
+    for i in range(8):  # squared norms; one square root of each maximum below
+        di2 = yl[_ISO + i] * yl[_ISO + i] + yl[_ISO + 8 + i] * yl[_ISO + 8 + i]
+        ai2 = yl[_AC + i] * yl[_AC + i] + yl[_AC + 8 + i] * yl[_AC + 8 + i]
+        fi2 = yl[_DRIFT + i] * yl[_DRIFT + i] + yl[_DRIFT + 8 + i] * yl[_DRIFT + 8 + i]
+        a[A_ISO_SQ + i] += di2
+        a[A_ACC_SQ + i] += ai2
+        iso2 = max(iso2, di2)
+        acm2 = max(acm2, ai2)
+        dr2 = max(dr2, fi2)
+    iso = np.sqrt(iso2)
+    acm = np.sqrt(acm2)
+    dr = np.sqrt(dr2)
+    fx = 0.0
+    fy = 0.0
+    power = 0.0
+    for k in range(8):
+        fx += yl[_F + k]
+        fy += yl[_F + 8 + k]
+    for k in range(16):
+        power -= yl[_F + k] * yl[_SV + k]  # r ḋ with r = −F
+    fs = np.sqrt(fx * fx + fy * fy)
+    if first[l]:
+        vgx = 0.0
+        vgy = 0.0
+    else:
+        vgx = a[A_VG] + 0.5 * (a[A_AG] + ag[l, 0]) * dt
+        vgy = a[A_VG + 1] + 0.5 * (a[A_AG + 1] + ag[l, 1]) * dt
+    p_in = -(yl[_V0] * vgx + yl[_V0 + 1] * vgy)
+    if not first[l]:
+        a[A_E_DEV] += 0.5 * (a[A_P_DEV] + power) * dt
+        a[A_E_IN] += 0.5 * (a[A_P_IN] + p_in) * dt
+    a[A_P_DEV] = power
+    a[A_P_IN] = p_in
+    a[A_VG] = vgx
+    a[A_VG + 1] = vgy
+    a[A_AG] = ag[l, 0]
+    a[A_AG + 1] = ag[l, 1]
+    a[A_V0] = max(a[A_V0], v0)
+    a[A_V1] = max(a[A_V1], v1)
+    a[A_ISO] = max(a[A_ISO], iso)
+    a[A_DRIFT] = max(a[A_DRIFT], dr)
+    a[A_ACC] = max(a[A_ACC], acm)
+    a[A_FORCE] = max(a[A_FORCE], fs)
+    a[A_N] += 1.0
+    nl = norm[l]
+    t = terms[l]
+    t[0] = v0 / nl[0]
+    t[1] = v1 / nl[1]
+    t[2] = iso / nl[2]
+    t[3] = dr / nl[3]
+    t[4] = acm / nl[4]
+    t[5] = fs / nl[0]
+    t[6] = iso2 / (nl[5] * nl[5])
+    t[7] = acm2 / (nl[6] * nl[6])
+    t[8] = power * dt / nl[7] if nl[7] > 0.0 else 0.0
+    s = 0.0
+    for j in range(9):
+        s += weights[j] * t[j]
+    reward[l] = -s
+
+
 @njit(cache=True)
 def accumulate_lanes(y, ag, first, active, acc, norm, weights, dt, terms, reward):
     """Fold samples y (L, N_OUTPUTS) with ground acceleration ag (L, 2) into acc (L, N_ACC).
@@ -50,76 +125,9 @@ def accumulate_lanes(y, ag, first, active, acc, norm, weights, dt, terms, reward
     ``first[l]`` starts lane l afresh (its t = 0 sample); terms (L, 9) and reward (L,)
     receive the step's integrands and −Σ w_j q_j.
     """
-    L = y.shape[0]
-    for l in range(L):
-        if not active[l]:
-            continue
-        a = acc[l]
-        if first[l]:
-            for i in range(N_ACC):
-                a[i] = 0.0
-        yl = y[l]
-        v0 = np.hypot(yl[_V0], yl[_V0 + 1])
-        v1 = np.hypot(yl[_V1], yl[_V1 + 1])
-        iso = 0.0
-        acm = 0.0
-        dr = 0.0
-        for i in range(8):
-            di = np.hypot(yl[_ISO + i], yl[_ISO + 8 + i])
-            ai = np.hypot(yl[_AC + i], yl[_AC + 8 + i])
-            fi = np.hypot(yl[_DRIFT + i], yl[_DRIFT + 8 + i])
-            a[A_ISO_SQ + i] += di * di
-            a[A_ACC_SQ + i] += ai * ai
-            iso = max(iso, di)
-            acm = max(acm, ai)
-            dr = max(dr, fi)
-        fx = 0.0
-        fy = 0.0
-        power = 0.0
-        for k in range(8):
-            fx += yl[_F + k]
-            fy += yl[_F + 8 + k]
-        for k in range(16):
-            power -= yl[_F + k] * yl[_SV + k]  # r ḋ with r = −F
-        fs = np.hypot(fx, fy)
-        if first[l]:
-            vgx = 0.0
-            vgy = 0.0
-        else:
-            vgx = a[A_VG] + 0.5 * (a[A_AG] + ag[l, 0]) * dt
-            vgy = a[A_VG + 1] + 0.5 * (a[A_AG + 1] + ag[l, 1]) * dt
-        p_in = -(yl[_V0] * vgx + yl[_V0 + 1] * vgy)
-        if not first[l]:
-            a[A_E_DEV] += 0.5 * (a[A_P_DEV] + power) * dt
-            a[A_E_IN] += 0.5 * (a[A_P_IN] + p_in) * dt
-        a[A_P_DEV] = power
-        a[A_P_IN] = p_in
-        a[A_VG] = vgx
-        a[A_VG + 1] = vgy
-        a[A_AG] = ag[l, 0]
-        a[A_AG + 1] = ag[l, 1]
-        a[A_V0] = max(a[A_V0], v0)
-        a[A_V1] = max(a[A_V1], v1)
-        a[A_ISO] = max(a[A_ISO], iso)
-        a[A_DRIFT] = max(a[A_DRIFT], dr)
-        a[A_ACC] = max(a[A_ACC], acm)
-        a[A_FORCE] = max(a[A_FORCE], fs)
-        a[A_N] += 1.0
-        nl = norm[l]
-        t = terms[l]
-        t[0] = v0 / nl[0]
-        t[1] = v1 / nl[1]
-        t[2] = iso / nl[2]
-        t[3] = dr / nl[3]
-        t[4] = acm / nl[4]
-        t[5] = fs / nl[0]
-        t[6] = (iso / nl[5]) ** 2
-        t[7] = (acm / nl[6]) ** 2
-        t[8] = power * dt / nl[7] if nl[7] > 0.0 else 0.0
-        s = 0.0
-        for j in range(9):
-            s += weights[j] * t[j]
-        reward[l] = -s
+    for l in range(y.shape[0]):
+        if active[l]:
+            _accumulate_lane(l, y, ag, first, acc, norm, weights, dt, terms, reward)
 
 
 def peaks_from_running(a: np.ndarray) -> ResponsePeaks:
@@ -143,14 +151,14 @@ def criteria_from_running(a: np.ndarray, uncontrolled: ResponsePeaks) -> dict[st
 assert len(J_NAMES) == 9
 
 
-@njit(cache=True)
-def observe_lanes(y, ag, u, first, active, acc, norm, weights, dt, terms, reward,
-                  src, inv_scale, bound, obs):
+def _observe_lanes(y, ag, u, first, active, acc, norm, weights, dt, terms, reward,
+                   src, inv_scale, bound, obs):
     """accumulate_lanes, then the scaled, clipped observation of every lane (see
     :func:`.observation.source_index`); returns True if any sample is non-finite."""
-    accumulate_lanes(y, ag, first, active, acc, norm, weights, dt, terms, reward)
-    bad = False
-    for l in range(y.shape[0]):
+    nbad = 0
+    for l in prange(y.shape[0]):
+        if active[l]:
+            _accumulate_lane(l, y, ag, first, acc, norm, weights, dt, terms, reward)
         for i in range(src.shape[0]):
             s = src[i]
             if s >= 0:
@@ -161,9 +169,21 @@ def observe_lanes(y, ag, u, first, active, acc, norm, weights, dt, terms, reward
                 v = u[l, -10 - s]
             v *= inv_scale[i]
             if not np.isfinite(v):
-                bad = True
+                nbad += 1
             obs[l, i] = min(bound, max(-bound, v))
         for i in range(y.shape[1]):
             if not np.isfinite(y[l, i]):
-                bad = True
-    return bad
+                nbad += 1
+    return nbad > 0
+
+
+# one serial and one parallel build (prange runs as range in the serial one)
+observe_lanes = njit(cache=True)(_observe_lanes)
+observe_lanes_parallel = njit(cache=True, parallel=True)(
+    renamed(_observe_lanes, "_observe_lanes_parallel"))
+
+
+def observe_kernel(n_lanes: int):
+    """The build of :func:`observe_lanes` suited to ``n_lanes`` (parallel from
+    :data:`.compiled.PARALLEL_MIN_LANES` lanes)."""
+    return observe_lanes_parallel if n_lanes >= PARALLEL_MIN_LANES else observe_lanes

@@ -15,14 +15,15 @@ import numpy as np
 
 from .damper import W_STEP
 from .fast_kernel import (
-    PARALLEL_MIN_LANES,
     ModalPlant,
+    modal_output_rows,
     modal_plant,
     outputs_lanes_modal,
     outputs_lanes_modal_parallel,
     step_lanes_modal,
     step_lanes_modal_parallel,
 )
+from .compiled import PARALLEL_MIN_LANES
 from .kernel import clip_commands, outputs_lanes, step_lanes
 from .model import N_DEVICES, N_STATE, BuildingModel
 from .observation import Sensors
@@ -76,6 +77,7 @@ class Simulator:
         self.r = np.zeros((n_lanes, N_DEVICES))
         self._z = np.zeros((n_lanes, N_STATE))
         self._q = np.zeros((n_lanes, 27), dtype=np.complex128)
+        self._qf = self._q.view(np.float64)  # (L, 54) interleaved (Re, Im)
         self._zb = np.zeros((n_lanes, 6))
         self._cache = np.full((n_lanes, N_DEVICES, 7), np.nan)
         self._y = np.zeros((n_lanes, N_OUTPUTS))
@@ -113,7 +115,7 @@ class Simulator:
     def outputs(self) -> np.ndarray:
         """Current response samples (L, N_OUTPUTS); a view overwritten by the next call."""
         if self.fast:
-            self._outputs_modal(self._q, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
+            self._outputs_modal(self._qf, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
                                 self._Dr, self._y)
         else:
             outputs_lanes(self._z, self.r, self._Cz, self._Dr, self._y)
@@ -135,7 +137,7 @@ def _modal_outputs(Cz: np.ndarray, V: np.ndarray):
     rest = Cz.copy()
     rest[:, base] = 0.0
     rows = np.flatnonzero(np.any(rest != 0.0, axis=1))
-    Cm = np.ascontiguousarray(rest[rows] @ V)
+    Cm = modal_output_rows(rest[rows] @ V)
     return Cb, Cm, rows.astype(np.int64)
 
 

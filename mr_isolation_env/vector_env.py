@@ -29,7 +29,7 @@ from .ground_motions import get_record, load_suite
 from .kernel import clip_commands
 from .model import N_DEVICES
 from .observation import OBS_BOUND, source_index
-from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
+from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_kernel
 from .simulation import DT, Simulator, uncontrolled_peaks
 
 
@@ -56,6 +56,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         self.observation_space = batch_space(t.observation_space, L)
         self.action_space = batch_space(t.action_space, L)
         self.simulator = Simulator(t.building, L, DT, self.config["n_sub"])
+        self._observe_kernel = observe_kernel(L)
         self.sensors = t.sensors
         self._weights = t._weights
         self._records = t._records
@@ -175,7 +176,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         """Outputs → running criteria and reward terms → scaled observations (compiled)."""
         y = self.simulator.outputs()
         self._y = y
-        bad = observe_lanes(y, self._ag(), self.simulator.u, first, active, self._acc, self._norm,
+        bad = self._observe_kernel(y, self._ag(), self.simulator.u, first, active, self._acc, self._norm,
                             self._weights, DT, self._terms, self._reward, self._obs_src,
                             self._inv_scale, OBS_BOUND, self._obs)
         if bad:
