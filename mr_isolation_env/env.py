@@ -29,19 +29,20 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .arena import Arena
 from .building import resolve_superstructure
 from .criteria import J_NAMES, TERM_NAMES
 from .damper import DEFAULT_ETA, DamperParameters
 from .ground_motions import ORIENTATIONS, get_record, load_suite
-from .kernel import clip_commands
 from .model import N_DEVICES, BuildingModel, ControlModel
 from .observation import OBS_BOUND, ObservationLayout, Sensors, source_index
 from .responses import N_OUTPUTS, ResponseHistory
 from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
 from .simulation import DT, N_SUB, Simulator, uncontrolled_peaks
+from .single_lane import BAD_ACTION, BAD_RESPONSE, env_step
 
 _TRUE = np.ones(1, dtype=np.bool_)
-_FALSE = np.zeros(1, dtype=np.bool_)
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 DEFAULT_REWARD_WEIGHTS = {"J1": 1 / 7, "J2": 1 / 7, "J3": 1 / 7, "J4": 1 / 7, "J5": 1 / 7,
                           "J6": 0.0, "J7": 1 / 7, "J8": 1 / 7, "J9": 0.0}
 
@@ -96,13 +97,24 @@ class MRBaseIsolationEnv(gym.Env):
                                cfg["measurement_delay"])
         self.observation_layout = self.sensors.layout
         self._obs_src = source_index(self.observation_layout)
-        self._inv_scale = 1.0 / self.observation_layout.scale
-        self._obs = np.zeros((1, self.observation_layout.size))
+        n_obs = self.observation_layout.size
+        # the arrays the fused step (single_lane.env_step) reads and writes, in one buffer
+        self._arena = Arena([("acc", (1, N_ACC), np.float64), ("norm", (1, 8), np.float64),
+                             ("weights", (9,), np.float64), ("terms", (1, len(TERM_NAMES)), np.float64),
+                             ("reward", (1,), np.float64), ("inv_scale", (n_obs,), np.float64),
+                             ("obs", (1, n_obs), np.float64), ("scalars", (2,), np.float64)])
+        ar = self._arena
+        self._acc, self._norm, self._terms, self._reward = ar["acc"], ar["norm"], ar["terms"], ar["reward"]
+        self._inv_scale, self._obs = ar["inv_scale"], ar["obs"]
+        self._inv_scale[:] = 1.0 / self.observation_layout.scale
+        ar["scalars"][:] = (DT, OBS_BOUND)
+        self._obs32 = np.zeros(n_obs, dtype=np.float32)
         w = cfg["reward_weights"]
         unknown = set(w) - set(J_NAMES)
         if unknown:
             raise ValueError(f"reward_weights: unknown keys {sorted(unknown)}; valid: {list(J_NAMES)}")
-        self._weights = np.array([float(w.get(j, 0.0)) for j in J_NAMES])
+        self._weights = ar["weights"]
+        self._weights[:] = [float(w.get(j, 0.0)) for j in J_NAMES]
         if not np.all(np.isfinite(self._weights)):
             raise ValueError(f"reward_weights must be finite, got {w}")
         limit = cfg["stroke_limit"]
@@ -162,10 +174,10 @@ class MRBaseIsolationEnv(gym.Env):
         self._unc = uncontrolled_peaks(self.building, [ground],
                                        [(record.label, record.source, orientation, self.intensity)],
                                        n_sub=self.config["n_sub"])[0]
-        self._norm = normaliser(self._unc)[None, :]
-        self._acc = np.zeros((1, N_ACC))
-        self._terms = np.zeros((1, len(TERM_NAMES)))
-        self._reward = np.zeros(1)
+        self._norm[0] = normaliser(self._unc)
+        self._acc[:] = 0.0
+        self._terms[:] = 0.0
+        self._reward[:] = 0.0
         n = ground.shape[0]
         self._y = np.zeros((n, N_OUTPUTS))
         self._volt = np.zeros((n, N_DEVICES))
@@ -196,21 +208,30 @@ class MRBaseIsolationEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._k >= self._ground.shape[0] - 1:
             raise RuntimeError("episode has ended (truncated at the record's end); call reset()")
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (N_DEVICES,):
-            raise ValueError(f"action must have shape ({N_DEVICES},), got {a.shape}")
+        a = action
+        if type(a) is not np.ndarray or a.dtype not in _FLOATS or a.shape != (N_DEVICES,) \
+                or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(action, dtype=np.float64)
+            if a.shape != (N_DEVICES,):
+                raise ValueError(f"action must have shape ({N_DEVICES},), got {a.shape}")
         k = self._k
-        cmd = self._cmd[k:k + 1]
-        if clip_commands(a.reshape(1, N_DEVICES), cmd) >= 0:
+        g = self._ground
+        sim = self.simulator
+        status = env_step(sim.state.buffer, sim.state.offsets, sim.constants.buffer,
+                          sim.constants.offsets, sim._rows_m, self._arena.buffer,
+                          self._arena.offsets, self._obs_src, a, g, k, self._y, self._volt,
+                          self._cmd, self._obs32)
+        if status == BAD_ACTION:
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action has non-finite values at indices {bad}")
-        g = self._ground
-        self.simulator.step(cmd, g[k:k + 1], g[k + 1:k + 2])
+        if status == BAD_RESPONSE:
+            sim.check_finite()
+            raise FloatingPointError(f"non-finite response at t = {(k + 1) * DT:.3f} s on {self.record.label}")
         self._k = k = k + 1
-        yb = self.simulator.outputs()
-        self._y[k] = yb[0]
-        self._volt[k] = self.simulator.u[0]
-        obs = self._observe(yb, k, _FALSE)
+        if self.sensors.passthrough:
+            obs = self._obs32.copy()
+        else:
+            obs = self.sensors.postprocess(self._obs[0].copy(), self.np_random)
         terms = self._terms[0]
         reward = float(self._reward[0])
         limit = self.config["stroke_limit"]

@@ -23,6 +23,7 @@ from .fast_kernel import (
     step_lanes_modal,
     step_lanes_modal_parallel,
 )
+from .arena import Arena
 from .compiled import PARALLEL_MIN_LANES
 from .kernel import clip_commands, outputs_lanes, step_lanes
 from .model import N_DEVICES, N_STATE, BuildingModel
@@ -33,6 +34,8 @@ from .responses import N_OUTPUTS, ResponseHistory, output_maps
 DT = 0.005
 #: default integration sub-steps per control step (SPEC §1.4 and §9 convergence)
 N_SUB = 4
+#: order of the fast kernel's constants in :attr:`Simulator.constants`
+FAST_CONSTANTS = ("lam_h", "Gg", "Gf", "Vb", "Gfb", "P", "p", "Cb", "Cm", "Dr", "scalars")
 
 
 class Simulator:
@@ -66,21 +69,37 @@ class Simulator:
         self._decay = float(np.exp(-eta * h))
         self._decay_step_half = float(np.exp(-eta * self.dt / 2))
         self._Cz, self._Dr = output_maps(model)
+        L = self.n_lanes
+        state = [("q", (L, 27), np.complex128), ("zb", (L, 6), np.float64),
+                 ("w", (L, N_DEVICES), np.float64), ("u", (L, N_DEVICES), np.float64),
+                 ("r", (L, N_DEVICES), np.float64), ("cache", (L, N_DEVICES, 7), np.float64),
+                 ("y", (L, N_OUTPUTS), np.float64)]
+        #: per-lane state in one buffer (see :mod:`.arena`): q, z_b, w, u, r, cache, y
+        self.state = Arena(state)
+        self.w, self.u, self.r = self.state["w"], self.state["u"], self.state["r"]
+        self._q, self._zb, self._y = self.state["q"], self.state["zb"], self.state["y"]
+        self._cache = self.state["cache"]
+        self._cache[:] = np.nan
+        self._qf = self._q.view(np.float64)  # (L, 54) interleaved (Re, Im)
+        self._z = np.zeros((L, N_STATE))
         if self.fast:
-            self._modal = _modal(model, h)
-            self._Cb, self._Cm, self._rows_m = _modal_outputs(self._Cz, self._modal.V)
+            m = _modal(model, h)
+            self._modal = m
+            Cb, Cm, self._rows_m = _modal_outputs(self._Cz, m.V)
+            consts = {"lam_h": m.lam_h, "Gg": m.Gg, "Gf": m.Gf, "Vb": m.Vb, "Gfb": m.Gfb,
+                      "P": self._P, "p": self._p, "Cb": Cb, "Cm": Cm, "Dr": self._Dr,
+                      "scalars": np.array([self._decay, self._decay_step_half, self.w_step,
+                                           self.n_sub, float(model.with_devices)])}
+            #: the fast kernel's constant matrices in one buffer, in :data:`FAST_CONSTANTS` order
+            self.constants = Arena([(k, consts[k].shape, consts[k].dtype.type) for k in FAST_CONSTANTS])
+            for k in FAST_CONSTANTS:
+                self.constants[k][...] = consts[k]
+            c = self.constants
+            self._lam_h, self._mGg, self._mGf, self._Vb, self._Gfb = (c[k] for k in FAST_CONSTANTS[:5])
+            self._P, self._p, self._Cb, self._Cm, self._Dr = (c[k] for k in FAST_CONSTANTS[5:10])
             par = self.n_lanes >= PARALLEL_MIN_LANES
             self._step_modal = step_lanes_modal_parallel if par else step_lanes_modal
             self._outputs_modal = outputs_lanes_modal_parallel if par else outputs_lanes_modal
-        self.w = np.zeros((n_lanes, N_DEVICES))
-        self.u = np.zeros((n_lanes, N_DEVICES))
-        self.r = np.zeros((n_lanes, N_DEVICES))
-        self._z = np.zeros((n_lanes, N_STATE))
-        self._q = np.zeros((n_lanes, 27), dtype=np.complex128)
-        self._qf = self._q.view(np.float64)  # (L, 54) interleaved (Re, Im)
-        self._zb = np.zeros((n_lanes, 6))
-        self._cache = np.full((n_lanes, N_DEVICES, 7), np.nan)
-        self._y = np.zeros((n_lanes, N_OUTPUTS))
         self._all = np.ones(n_lanes, dtype=np.bool_)
 
     @property
@@ -102,9 +121,9 @@ class Simulator:
         """Advance one control step with commands (L,16) ∈ [0,1] held, ground (L,2) at ends."""
         act = self._all if active is None else active
         if self.fast:
-            m = self._modal
             self._step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
-                             ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
+                             ag0, ag1, act, self._lam_h, self._mGg, self._mGf, self._Vb, self._Gfb,
+                             self._P, self._p,
                              self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
                              self.w_step)
         else:

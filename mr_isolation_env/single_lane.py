@@ -1,0 +1,88 @@
+"""One control step of the single env in one compiled call.
+
+:class:`~.env.MRBaseIsolationEnv` spends most of a step in the compiled plant, but each
+call from Python costs about 55 ns per array argument. This kernel does the whole step —
+clip and check the action, advance the plant (:func:`.fast_kernel.step_lanes_modal`),
+form the response sample (:func:`.fast_kernel.outputs_lanes_modal`), fold it into the
+running J and the reward (:func:`.running_criteria.observe_lanes`) and write the
+observation — taking the simulator's and the env's arrays as three buffers with offsets
+(:mod:`.arena`). Same functions, same order: results equal the separate calls bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .fast_kernel import outputs_lanes_modal, step_lanes_modal
+from .kernel import clip_commands
+from .running_criteria import observe_lanes
+
+#: :func:`env_step` return codes
+OK, BAD_ACTION, BAD_RESPONSE = 0, 1, 2
+#: order of the env's arrays in its arena
+ENV_ARRAYS = ("acc", "norm", "weights", "terms", "reward", "inv_scale", "obs", "scalars")
+
+
+@njit(cache=True, inline="always")
+def _part(buf, off, i):
+    return buf[off[i]:off[i + 1]]
+
+
+@njit(cache=True)
+def env_step(state, so, consts, co, rows_m, env, eo, src, action, ground, k, y_hist, volt_hist,
+             cmd_hist, obs32):
+    """Advance the one-lane plant from sample k to k + 1 under ``action`` (16 commands).
+
+    ``state``/``so``: the simulator's state arena and offsets (q, z_b, w, u, r, cache, y);
+    ``consts``/``co``: its constants (see :data:`.simulation.FAST_CONSTANTS`);
+    ``env``/``eo``: the env's arena (:data:`ENV_ARRAYS`); ``src``: observation sources;
+    ``ground`` (N, 2) m/s²; the histories receive row k (command) or k + 1 (sample,
+    voltage); ``obs32`` the float32 observation. Returns OK, BAD_ACTION or BAD_RESPONSE.
+    """
+    nd = volt_hist.shape[1]
+    ny = y_hist.shape[1]
+    q = _part(state, so, 0).view(np.complex128).reshape((1, -1))
+    zb = _part(state, so, 1).reshape((1, 6))
+    w = _part(state, so, 2).reshape((1, nd))
+    u = _part(state, so, 3).reshape((1, nd))
+    r = _part(state, so, 4).reshape((1, nd))
+    cache = _part(state, so, 5).reshape((1, nd, 7))
+    y = _part(state, so, 6).reshape((1, ny))
+    nm = q.shape[1]
+    lam_h = _part(consts, co, 0).view(np.complex128)
+    Gg = _part(consts, co, 1).view(np.complex128).reshape((nm, 2))
+    Gf = _part(consts, co, 2).view(np.complex128).reshape((nm, 3))
+    Vb = _part(consts, co, 3).view(np.complex128).reshape((6, nm))
+    Gfb = _part(consts, co, 4).reshape((6, 3))
+    P = _part(consts, co, 5).reshape((nd, 3))
+    p = _part(consts, co, 6)
+    Cb = _part(consts, co, 7).reshape((ny, 6))
+    Cm = _part(consts, co, 8).reshape((rows_m.shape[0], 2 * nm))
+    Dr = _part(consts, co, 9).reshape((ny, nd))
+    sc = _part(consts, co, 10)
+    no = src.shape[0]
+    acc = _part(env, eo, 0).reshape((1, -1))
+    norm = _part(env, eo, 1).reshape((1, -1))
+    weights = _part(env, eo, 2)
+    terms = _part(env, eo, 3).reshape((1, -1))
+    reward = _part(env, eo, 4)
+    inv_scale = _part(env, eo, 5)
+    obs = _part(env, eo, 6).reshape((1, no))
+    esc = _part(env, eo, 7)
+
+    cmd = cmd_hist[k:k + 1]
+    if clip_commands(action.reshape((1, nd)), cmd) >= 0:
+        return BAD_ACTION
+    flags = np.ones(1, dtype=np.bool_)
+    step_lanes_modal(q, zb, w, u, r, cache, cmd, ground[k:k + 1], ground[k + 1:k + 2], flags,
+                     lam_h, Gg, Gf, Vb, Gfb, P, p, sc[0], sc[1], int(sc[3]), sc[4] != 0.0, sc[2])
+    outputs_lanes_modal(q.view(np.float64), zb, r, Cb, Cm, rows_m, Dr, y)
+    y_hist[k + 1] = y[0]
+    volt_hist[k + 1] = u[0]
+    first = np.zeros(1, dtype=np.bool_)
+    bad = observe_lanes(y, ground[k + 1:k + 2], u, first, flags, acc, norm, weights, esc[0],
+                        terms, reward, src, inv_scale, esc[1], obs)
+    for i in range(no):
+        obs32[i] = obs[0, i]
+    return BAD_RESPONSE if bad else OK
