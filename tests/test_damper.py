@@ -127,3 +127,46 @@ def test_bad_parameters_raise():
         DamperParameters(P, eta=-1.0)
     with pytest.raises(ValueError, match="at least 2 samples"):
         run_constant_voltage(np.zeros(1), 0.01, 0.0)
+
+
+def _fine_reference(w0, dd, rho, sig, n, x_step):
+    from numba import njit
+
+    from mr_isolation_env.damper import _dw_dd
+
+    @njit
+    def run(w0, dd):
+        out = np.empty_like(w0)
+        for i in range(w0.shape[0]):
+            d = dd[i]
+            s = 1.0 if d > 0 else -1.0
+            steps = int(np.ceil(abs(d) * rho / x_step))
+            hs, w = d / steps, w0[i]
+            for _ in range(steps):
+                k1 = _dw_dd(w, s, rho, sig, n)
+                k2 = _dw_dd(w + 0.5 * hs * k1, s, rho, sig, n)
+                k3 = _dw_dd(w + 0.5 * hs * k2, s, rho, sig, n)
+                k4 = _dw_dd(w + hs * k3, s, rho, sig, n)
+                w = min(1.0, max(-1.0, w + hs * (k1 + 2 * k2 + 2 * k3 + k4) / 6))
+            out[i] = w
+        return out
+
+    return run(w0, dd)
+
+
+def test_w_update_against_fine_reference():
+    """One stroke update (all shortcuts: saturation, closed form, Taylor, RK4) against RK4
+    with a 2500× smaller step, over random starts and strokes ρ|Δd| ∈ [1e-4, 1], half of
+    them starting within 0.05 of w = 0 where |w|^n is least smooth."""
+    from mr_isolation_env.damper import advance_w_params
+
+    rho, sig, n = 648.95, 0.76, 1.45
+    rng = np.random.default_rng(1)
+    m = 2000
+    w0 = np.r_[rng.uniform(-1, 1, m), rng.uniform(-0.05, 0.05, m)]
+    x = 10 ** rng.uniform(-4, 0, 2 * m)
+    dd = rng.choice([-1.0, 1.0], 2 * m) * x / rho
+    ref = _fine_reference(w0, dd, rho, sig, n, 2e-5)
+    err = np.abs(np.array([advance_w_params(a, d, rho, sig, n, 0.05) for a, d in zip(w0, dd)]) - ref)
+    # measured: max 7.7e-6 (strokes through w = 0), mean 3.6e-7
+    assert err.max() < 2e-5 and err.mean() < 1e-6, (err.max(), err.mean())
