@@ -58,10 +58,11 @@ def test_reconstructed_base_displacement_within_5_percent(reconstructed_vs_exact
 def test_reconstructed_drift_and_acceleration_known_gap(reconstructed_vs_exact):
     """The uncoupled shear-chain reconstruction cannot reach 5 % on drift (see docs/physics.md).
 
-    The published ω² force a soft first storey in any shear chain (the exact model gets its
-    low frequencies from x–y–θ coupling instead), so peak drift is 1.7–2.4× the
-    exact model's and peak floor acceleration 0.76–0.98 of it. This test pins the gap so
-    a change in either model shows up; issue 2's 5 % target for these two is not met.
+    The published ω² force a soft storey on every shear chain that has them (the exact
+    structure is not a shear chain: its stiffness has flexural terms beyond neighbouring
+    storeys), so peak drift is 1.7–2.4× the exact model's and peak floor acceleration
+    0.76–0.98 of it. This test pins the gap so a change in either model shows up; issue 2's
+    5 % target for these two is not met (benchmarks/reconstruction_study.py).
     """
     drift = np.array([r[3] for r in reconstructed_vs_exact])
     acc = np.array([r[4] for r in reconstructed_vs_exact])
