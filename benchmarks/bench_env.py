@@ -1,6 +1,13 @@
-"""Steps per second of gym.make("MRBaseIsolation-v0") under random actions."""
+"""Steps per second of gym.make("MRBaseIsolation-v0") under random actions.
+
+    python benchmarks/bench_env.py                              # embedded default
+    python benchmarks/bench_env.py ../shared/benchmark/records  # exact structure, benchmark records
+"""
+import sys
+
 from mr_isolation_env.bench import env_steps_per_second, machine
 
 if __name__ == "__main__":
-    print(machine())
-    print(f"gym.make env: {env_steps_per_second(20_000, repeats=5):,.0f} steps/s (median of 5)")
+    cfg = {"structure": "exact", "records_dir": sys.argv[1]} if len(sys.argv) > 1 else None
+    print(machine(), cfg or "embedded")
+    print(f"gym.make env: {env_steps_per_second(20_000, repeats=5, config=cfg):,.0f} steps/s (median of 5)")

@@ -43,14 +43,15 @@ def _median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, list[float
     return float(np.median(times)), times
 
 
-def env_steps_per_second(n_steps: int = 20_000, repeats: int = 3, seed: int = 0) -> float:
-    """``gym.make("MRBaseIsolation-v0")`` under random actions (resets included, after a
-    warm-up pass that simulates every record's uncontrolled normaliser once)."""
+def env_steps_per_second(n_steps: int = 20_000, repeats: int = 3, seed: int = 0,
+                         config: dict[str, Any] | None = None) -> float:
+    """``gym.make("MRBaseIsolation-v0", config=config)`` under random actions (resets
+    included, after a warm-up pass that simulates every record's uncontrolled normaliser once)."""
     import gymnasium as gym
 
     import mr_isolation_env  # noqa: F401
 
-    env = gym.make("MRBaseIsolation-v0")
+    env = gym.make("MRBaseIsolation-v0", config=config)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(0, 1, (n_steps, 16)).astype(np.float32)
     for rec in env.unwrapped._records:  # warm the normaliser cache
@@ -70,13 +71,14 @@ def env_steps_per_second(n_steps: int = 20_000, repeats: int = 3, seed: int = 0)
 
 
 def vector_steps_per_second(num_envs: int = 256, n_steps: int = 400, repeats: int = 3,
-                            seed: int = 0) -> float:
+                            seed: int = 0, config: dict[str, Any] | None = None) -> float:
     """The native vector env (``vector_entry_point``), random actions each step."""
     import gymnasium as gym
 
     import mr_isolation_env  # noqa: F401
 
-    env = gym.make_vec("MRBaseIsolation-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    env = gym.make_vec("MRBaseIsolation-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
+                       config=config)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(0, 1, (n_steps, num_envs, 16)).astype(np.float32)
@@ -164,11 +166,12 @@ def run_bench(factories: Mapping[str, Callable[[Any], Any]], records_dir=None,
                            max_steps=400 if smoke else None)
         rep.add(f"decision.{name}.median_us", f"{name}: decision time median (µs)", d["median_us"], "{:.1f}")
         rep.add(f"decision.{name}.p99_us", f"{name}: decision time p99 (µs)", d["p99_us"], "{:.1f}")
+    cfg = {"structure": structure, "records_dir": str(records_dir) if records_dir else None}
     rep.add("env_steps_per_s", "gym.make env, random actions (steps/s)",
-            env_steps_per_second(2000 if smoke else 20_000, reps))
+            env_steps_per_second(2000 if smoke else 20_000, reps, config=cfg))
     n_vec = 8 if smoke else 256
     rep.add("vector_env_steps_per_s", f"vector env N={n_vec} (env-steps/s)",
-            vector_steps_per_second(n_vec, 50 if smoke else 400, reps))
+            vector_steps_per_second(n_vec, 50 if smoke else 400, reps, config=cfg))
     pols = {n: policy_factory(n) for n in POLICY_NAMES}
     pols.update(factories)
     t = time.perf_counter()
