@@ -25,12 +25,24 @@ class Arena:
             if np.dtype(dtype) not in (np.dtype(np.float64), np.dtype(np.complex128)):
                 raise TypeError(f"arena array {name!r}: dtype must be float64 or complex128")
             sizes.append(prod(shape) * np.dtype(dtype).itemsize // 8)
+        self.specs = [(name, tuple(shape), np.dtype(dtype)) for name, shape, dtype in specs]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.buffer = np.zeros(int(self.offsets[-1]))
+        self._make_views()
+
+    def _make_views(self) -> None:
         self.views: dict[str, np.ndarray] = {}
-        for i, (name, shape, dtype) in enumerate(specs):
+        for i, (name, shape, dtype) in enumerate(self.specs):
             a, b = self.offsets[i], self.offsets[i + 1]
             self.views[name] = self.buffer[a:b].view(dtype).reshape(shape)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.views[name]
+
+    # copies and pickles keep the views on the (copied) buffer: hold views only via the arena
+    def __getstate__(self) -> dict:
+        return {"specs": self.specs, "offsets": self.offsets, "buffer": self.buffer}
+
+    def __setstate__(self, state: dict) -> None:
+        self.specs, self.offsets, self.buffer = state["specs"], state["offsets"], state["buffer"]
+        self._make_views()

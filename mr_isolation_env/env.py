@@ -104,8 +104,6 @@ class MRBaseIsolationEnv(gym.Env):
                              ("reward", (1,), np.float64), ("inv_scale", (n_obs,), np.float64),
                              ("obs", (1, n_obs), np.float64), ("scalars", (2,), np.float64)])
         ar = self._arena
-        self._acc, self._norm, self._terms, self._reward = ar["acc"], ar["norm"], ar["terms"], ar["reward"]
-        self._inv_scale, self._obs = ar["inv_scale"], ar["obs"]
         self._inv_scale[:] = 1.0 / self.observation_layout.scale
         ar["scalars"][:] = (DT, OBS_BOUND)
         self._obs32 = np.zeros(n_obs, dtype=np.float32)
@@ -113,7 +111,6 @@ class MRBaseIsolationEnv(gym.Env):
         unknown = set(w) - set(J_NAMES)
         if unknown:
             raise ValueError(f"reward_weights: unknown keys {sorted(unknown)}; valid: {list(J_NAMES)}")
-        self._weights = ar["weights"]
         self._weights[:] = [float(w.get(j, 0.0)) for j in J_NAMES]
         if not np.all(np.isfinite(self._weights)):
             raise ValueError(f"reward_weights must be finite, got {w}")
@@ -132,6 +129,15 @@ class MRBaseIsolationEnv(gym.Env):
         self._ground: np.ndarray | None = None
         self._k = 0
         self._fig = None
+
+    # views of the arena the fused step works on (rebuilt with it on copy/pickle)
+    _acc = property(lambda self: self._arena.views["acc"])
+    _norm = property(lambda self: self._arena.views["norm"])
+    _weights = property(lambda self: self._arena.views["weights"])
+    _terms = property(lambda self: self._arena.views["terms"])
+    _reward = property(lambda self: self._arena.views["reward"])
+    _inv_scale = property(lambda self: self._arena.views["inv_scale"])
+    _obs = property(lambda self: self._arena.views["obs"])
 
     # -- configuration (highway-env style) ---------------------------------------
     def configure(self, config: dict[str, Any]) -> None:

@@ -76,11 +76,7 @@ class Simulator:
                  ("y", (L, N_OUTPUTS), np.float64)]
         #: per-lane state in one buffer (see :mod:`.arena`): q, z_b, w, u, r, cache, y
         self.state = Arena(state)
-        self.w, self.u, self.r = self.state["w"], self.state["u"], self.state["r"]
-        self._q, self._zb, self._y = self.state["q"], self.state["zb"], self.state["y"]
-        self._cache = self.state["cache"]
         self._cache[:] = np.nan
-        self._qf = self._q.view(np.float64)  # (L, 54) interleaved (Re, Im)
         self._z = np.zeros((L, N_STATE))
         if self.fast:
             m = _modal(model, h)
@@ -101,6 +97,16 @@ class Simulator:
             self._step_modal = step_lanes_modal_parallel if par else step_lanes_modal
             self._outputs_modal = outputs_lanes_modal_parallel if par else outputs_lanes_modal
         self._all = np.ones(n_lanes, dtype=np.bool_)
+
+    # the mutable state lives in self.state; these are views of it (rebuilt on copy/pickle)
+    w = property(lambda self: self.state.views["w"], doc="hysteretic variables w (L, 16)")
+    u = property(lambda self: self.state.views["u"], doc="effective normalised voltages (L, 16)")
+    r = property(lambda self: self.state.views["r"], doc="device resisting forces r (L, 16), kN")
+    _q = property(lambda self: self.state.views["q"])
+    _qf = property(lambda self: self.state.views["q"].view(np.float64))  # (L, 54) (Re, Im) pairs
+    _zb = property(lambda self: self.state.views["zb"])
+    _y = property(lambda self: self.state.views["y"])
+    _cache = property(lambda self: self.state.views["cache"])
 
     @property
     def z(self) -> np.ndarray:

@@ -218,3 +218,29 @@ def test_intensity_range_is_drawn():
     e = MRBaseIsolationEnv({"intensity": (0.5, 1.5)})
     seen = {e.reset(seed=s)[1]["intensity"] for s in range(5)}
     assert len(seen) == 5 and all(0.5 <= x <= 1.5 for x in seen)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_copied_env_continues_identically(how):
+    """The fused step works on buffers the Python side views: copies must keep that link."""
+    import copy
+    import pickle
+
+    env = MRBaseIsolationEnv()
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        env.step(rng.uniform(0, 1, 16))
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    for _ in range(200):
+        a = rng.uniform(0, 1, 16)
+        o1, r1, _, _, i1 = env.step(a)
+        o2, r2, _, _, i2 = twin.step(a)
+        assert np.array_equal(o1, o2) and r1 == r2 and i1["terms"] == i2["terms"]
+    assert env.episode_criteria() == twin.episode_criteria()
+    from mr_isolation_env.running_criteria import A_N
+
+    twin.reset(seed=5)  # reset zeroes the state the fused step then reads
+    assert twin.simulator.w.sum() == 0.0 and twin._acc[0, A_N] == 1.0
+    twin.step(np.ones(16))
+    assert twin._acc[0, A_N] == 2.0 and np.abs(twin.simulator.u).max() > 0
