@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import types
-from typing import Callable
+from collections.abc import Callable
 
 #: lanes from which the parallel builds are used
 PARALLEL_MIN_LANES = 8

@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .criteria import J_NAMES, ResponsePeaks
 from .compiled import PARALLEL_MIN_LANES, renamed
+from .criteria import J_NAMES, ResponsePeaks
 from .responses import OUTPUTS
 
 # accumulator layout (per lane)

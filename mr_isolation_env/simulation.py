@@ -9,10 +9,12 @@ and advances them one control step (dt = 0.005 s) at a time with the compiled ke
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
+from .arena import Arena
+from .compiled import PARALLEL_MIN_LANES
 from .damper import W_STEP
 from .fast_kernel import (
     ModalPlant,
@@ -23,8 +25,6 @@ from .fast_kernel import (
     step_lanes_modal,
     step_lanes_modal_parallel,
 )
-from .arena import Arena
-from .compiled import PARALLEL_MIN_LANES
 from .kernel import clip_commands, outputs_lanes, step_lanes
 from .model import N_DEVICES, N_STATE, BuildingModel
 from .observation import Sensors
