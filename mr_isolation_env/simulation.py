@@ -79,20 +79,17 @@ class Simulator:
         self._cache[:] = np.nan
         self._z = np.zeros((L, N_STATE))
         if self.fast:
-            m = _modal(model, h)
-            self._modal = m
-            Cb, Cm, self._rows_m = _modal_outputs(self._Cz, m.V)
+            self._modal = m = _modal(model, h)
+            self._Cb, self._Cm, self._rows_m = _modal_outputs(self._Cz, m.V)
             consts = {"lam_h": m.lam_h, "Gg": m.Gg, "Gf": m.Gf, "Vb": m.Vb, "Gfb": m.Gfb,
-                      "P": self._P, "p": self._p, "Cb": Cb, "Cm": Cm, "Dr": self._Dr,
+                      "P": self._P, "p": self._p, "Cb": self._Cb, "Cm": self._Cm, "Dr": self._Dr,
                       "scalars": np.array([self._decay, self._decay_step_half, self.w_step,
                                            self.n_sub, float(model.with_devices)])}
-            #: the fast kernel's constant matrices in one buffer, in :data:`FAST_CONSTANTS` order
+            #: a packed copy of the fast kernel's constants, in :data:`FAST_CONSTANTS` order,
+            #: for the single env's fused step (:mod:`.single_lane`)
             self.constants = Arena([(k, consts[k].shape, consts[k].dtype.type) for k in FAST_CONSTANTS])
             for k in FAST_CONSTANTS:
                 self.constants[k][...] = consts[k]
-            c = self.constants
-            self._lam_h, self._mGg, self._mGf, self._Vb, self._Gfb = (c[k] for k in FAST_CONSTANTS[:5])
-            self._P, self._p, self._Cb, self._Cm, self._Dr = (c[k] for k in FAST_CONSTANTS[5:10])
             par = self.n_lanes >= PARALLEL_MIN_LANES
             self._step_modal = step_lanes_modal_parallel if par else step_lanes_modal
             self._outputs_modal = outputs_lanes_modal_parallel if par else outputs_lanes_modal
@@ -127,9 +124,9 @@ class Simulator:
         """Advance one control step with commands (L,16) ∈ [0,1] held, ground (L,2) at ends."""
         act = self._all if active is None else active
         if self.fast:
+            m = self._modal
             self._step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
-                             ag0, ag1, act, self._lam_h, self._mGg, self._mGf, self._Vb, self._Gfb,
-                             self._P, self._p,
+                             ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
                              self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
                              self.w_step)
         else:

@@ -77,18 +77,15 @@ def _row(df, record, orientation, policy):
 
 def test_evaluate_csv_values(bench_csv):
     df = pd.read_csv(io.StringIO(bench_csv[0].stdout))
-    on = _row(df, "Rinaldi", "FP-x/FN-y", "passive-on")
-    np.testing.assert_allclose(on, np.array("0.978 0.990 0.458 1.027 1.150 0.354 0.270 0.953 0.847"
-                                            .split(), float), atol=0.02)
-    hier = _row(df, "Rinaldi", "FP-x/FN-y", "hierarchical")
-    np.testing.assert_allclose(hier, np.array("0.964 0.952 0.697 0.919 0.929 0.122 0.509 0.737 0.697"
-                                              .split(), float), atol=0.03)
-    ec = _row(df, "El Centro", "FP-y/FN-x", "hierarchical")
-    np.testing.assert_allclose(ec, np.array("0.678 0.655 0.416 0.878 1.302 0.351 0.231 0.925 0.851"
-                                            .split(), float), atol=0.03)
-    off = _row(df, "Newhall", "FP-x/FN-y", "passive-off")
-    np.testing.assert_allclose(off, np.array("0.954 0.944 0.847 0.968 0.964 0.046 0.764 0.812 0.411"
-                                             .split(), float), atol=0.02)
+    # independent values (SPEC §9): passive within ±0.02, hierarchical within ±0.03
+    for rec, o, pol, ref, tol in (
+        ("Rinaldi", "FP-x/FN-y", "passive-on", "0.978 0.990 0.458 1.027 1.150 0.354 0.270 0.953 0.847", 0.02),
+        ("Rinaldi", "FP-x/FN-y", "hierarchical", "0.964 0.952 0.697 0.919 0.929 0.122 0.509 0.737 0.697", 0.03),
+        ("El Centro", "FP-y/FN-x", "hierarchical", "0.678 0.655 0.416 0.878 1.302 0.351 0.231 0.925 0.851", 0.03),
+        ("Newhall", "FP-x/FN-y", "passive-off", "0.954 0.944 0.847 0.968 0.964 0.046 0.764 0.812 0.411", 0.02),
+    ):
+        np.testing.assert_allclose(_row(df, rec, o, pol), np.array(ref.split(), float), atol=tol,
+                                   err_msg=f"{rec} {o} {pol}")
     # physics: passive-on cuts the base displacement most, passive-off the least
     for o in ORIENTS:
         for rec in BENCH_NAMES:
