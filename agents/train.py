@@ -62,7 +62,7 @@ def train(algorithm: str = "ppo", total_timesteps: int = 200_000, *, out: str | 
             "seed": seed, "hyperparams": hp, "policy": policy, "wall_s": round(wall, 2),
             "config": _jsonable(venv.venv.config if hasattr(venv, "venv") else config or {}),
             "observation": list(venv.venv.observation_layout.fields) if hasattr(venv, "venv") else None}
-    from mr_isolation_env.evaluation import write_atomic
+    from mr_isolation_env.evaluation.harness import write_atomic
 
     write_atomic(out.with_suffix(".json"), json.dumps(meta, indent=1))
     env.close()

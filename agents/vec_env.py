@@ -18,8 +18,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from mr_isolation_env.criteria import J_NAMES
-from mr_isolation_env.vector_env import MRBaseIsolationVectorEnv
+from mr_isolation_env.criteria.indices import J_NAMES
+from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
 
 
 class SB3VecEnv(VecEnv):

@@ -8,7 +8,8 @@ layout — never from the simulator's hidden state.
 from .clipped_optimal import ClippedOptimal, LQGDesign, design_lqg
 from .hierarchical import Hierarchical
 from .passive import PassiveOff, PassiveOn
-from .registry import POLICY_NAMES, make_policy, policy_factory, register_policy
+from .registry import POLICY_NAMES, make_policy, policy_factory, register_policy, scripted_names
 
 __all__ = ["ClippedOptimal", "Hierarchical", "LQGDesign", "POLICY_NAMES", "PassiveOff",
-           "PassiveOn", "design_lqg", "make_policy", "policy_factory", "register_policy"]
+           "PassiveOn", "design_lqg", "make_policy", "policy_factory", "register_policy",
+           "scripted_names"]

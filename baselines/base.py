@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mr_isolation_env.model import ControlModel
-from mr_isolation_env.observation import ObservationLayout
+from mr_isolation_env.plant.model import ControlModel
+from mr_isolation_env.plant.observation import ObservationLayout
 
 REQUIRED_FIELDS = ("base_disp", "base_vel", "force")
 

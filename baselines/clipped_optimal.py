@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from mr_isolation_env.model import ControlModel
-from mr_isolation_env.observation import ObservationLayout
+from mr_isolation_env.plant.model import ControlModel
+from mr_isolation_env.plant.observation import ObservationLayout
 
 from .base import MeasuredPolicy, shaped_like
 

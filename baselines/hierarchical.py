@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mr_isolation_env.inverse import THESIS_INVERSE, InverseModel
-from mr_isolation_env.model import ControlModel
-from mr_isolation_env.observation import ObservationLayout
+from mr_isolation_env.plant.inverse import THESIS_INVERSE, InverseModel
+from mr_isolation_env.plant.model import ControlModel
+from mr_isolation_env.plant.observation import ObservationLayout
 
 from .base import MeasuredPolicy, shaped_like
 from .kernels import hierarchical_lanes

@@ -1,12 +1,12 @@
 """The hierarchical rule (SPEC §4) compiled per lane and device, so evaluation over many
 lanes is not dominated by NumPy call overhead; the inverse model is the compiled one of
-:mod:`mr_isolation_env.inverse`."""
+:mod:`mr_isolation_env.plant.inverse`."""
 
 from __future__ import annotations
 
 from numba import njit
 
-from mr_isolation_env.inverse import inverse_command_scalar
+from mr_isolation_env.plant.inverse import inverse_command_scalar
 
 
 @njit(cache=True)

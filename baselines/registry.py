@@ -1,7 +1,8 @@
-"""Policy names → factories (``"hierarchical"``, ``"clipped-optimal"``, …, ``"sb3:PATH"``).
+"""Scripted policy names → factories (``"hierarchical"``, ``"clipped-optimal"``, …).
 
-A factory takes an env and returns a policy. Learned agents register a prefix handler
-(``"sb3"``, filled by :mod:`agents.policy`), so ``"sb3:runs/ppo.zip"`` resolves here.
+A factory takes an env and returns a policy. Learned agents (``sb3:PATH``,
+``agent:NAME``) are resolved above this package, in :mod:`mr_isolation_env.policy_names`,
+so the baselines never import the agents.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ _FACTORIES: dict[str, Factory] = {
     "passive-on": PassiveOn.from_env,
     "passive-off": PassiveOff.from_env,
 }
-_PREFIXES: dict[str, Callable[[str], Factory]] = {}
 #: the scripted baselines in table order
 POLICY_NAMES = ("passive-off", "passive-on", "hierarchical", "clipped-optimal")
 
@@ -30,29 +30,16 @@ def register_policy(name: str, factory: Factory) -> None:
     _FACTORIES[name] = factory
 
 
-def register_prefix(prefix: str, handler: Callable[[str], Factory]) -> None:
-    """Add a ``prefix:ARG`` handler returning a factory (e.g. ``sb3:PATH``)."""
-    _PREFIXES[prefix] = handler
-
-
-def _valid() -> str:
-    return ", ".join(list(_FACTORIES) + [f"{p}:PATH" for p in sorted(set(_PREFIXES) | {"sb3"})])
+def scripted_names() -> tuple[str, ...]:
+    """Every registered scripted policy name."""
+    return tuple(_FACTORIES)
 
 
 def policy_factory(name: str) -> Factory:
-    """The factory for ``name``; unknown names raise ``KeyError`` listing the valid ones."""
+    """The factory for a scripted ``name``; unknown names raise ``KeyError`` listing the valid ones."""
     if name in _FACTORIES:
         return _FACTORIES[name]
-    prefix, sep, arg = name.partition(":")
-    if sep:
-        if prefix == "sb3" and prefix not in _PREFIXES:
-            try:
-                import agents.policy  # noqa: F401  (registers the sb3 prefix)
-            except ImportError as exc:
-                raise KeyError(f"policy {name!r} needs the [train] extra: {exc}") from exc
-        if prefix in _PREFIXES:
-            return _PREFIXES[prefix](arg)
-    raise KeyError(f"unknown policy {name!r}; valid: {_valid()}")
+    raise KeyError(f"unknown policy {name!r}; valid: {', '.join(_FACTORIES)}")
 
 
 def make_policy(name: str, env) -> Any:

@@ -5,7 +5,7 @@
 """
 import sys
 
-from mr_isolation_env.bench import env_steps_per_second, machine
+from mr_isolation_env.evaluation.bench import env_steps_per_second, machine
 
 if __name__ == "__main__":
     cfg = {"structure": "exact", "records_dir": sys.argv[1]} if len(sys.argv) > 1 else None

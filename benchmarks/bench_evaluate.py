@@ -5,8 +5,8 @@ import time
 import numpy as np
 
 from baselines.registry import POLICY_NAMES, policy_factory
-from mr_isolation_env.bench import machine
-from mr_isolation_env.evaluation import evaluate
+from mr_isolation_env.evaluation.bench import machine
+from mr_isolation_env.evaluation.harness import evaluate
 
 if __name__ == "__main__":
     kw = {}

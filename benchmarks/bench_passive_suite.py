@@ -4,10 +4,10 @@ import time
 
 import numpy as np
 
-from mr_isolation_env.bench import machine
+from mr_isolation_env.evaluation.bench import machine
 from mr_isolation_env.ground_motions import ORIENTATIONS, load_suite
-from mr_isolation_env.model import BuildingModel
-from mr_isolation_env.simulation import simulate, simulate_batch
+from mr_isolation_env.plant.model import BuildingModel
+from mr_isolation_env.sim.simulation import simulate, simulate_batch
 
 if __name__ == "__main__":
     print(machine())

@@ -4,7 +4,7 @@
 """
 import sys
 
-from mr_isolation_env.bench import machine, vector_steps_per_second
+from mr_isolation_env.evaluation.bench import machine, vector_steps_per_second
 
 if __name__ == "__main__":
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 256

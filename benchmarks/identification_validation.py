@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mr_isolation_env import damper as D
+from mr_isolation_env.plant import damper as D
 from mr_isolation_env import identification as I
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,9 +56,9 @@ FIG_DPI, LIBRARY_DPI = 90, 110
 def controlled_runs(records_dir: Path, orientations=ORIENTATIONS) -> dict:
     """{(record, orientation): ResponseHistory} under the hierarchical controller."""
     from baselines import Hierarchical
-    from mr_isolation_env.env import MRBaseIsolationEnv
+    from mr_isolation_env.envs.env import MRBaseIsolationEnv
     from mr_isolation_env.ground_motions import load_suite
-    from mr_isolation_env.simulation import simulate_batch
+    from mr_isolation_env.sim.simulation import simulate_batch
 
     env = MRBaseIsolationEnv({"structure": "exact", "records_dir": str(records_dir)})
     pol = Hierarchical.from_env(env)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.linalg import eigh
 from scipy.optimize import least_squares
 
-from mr_isolation_env import building as b
+from mr_isolation_env.plant import building as b
 
 DIRECTIONS = (("x", b.FLOOR_MASSES_T, 1e6), ("y", b.FLOOR_MASSES_T, 1e6),
               ("theta", b.FLOOR_INERTIAS_TM2, 1e9))

@@ -37,7 +37,7 @@ def _orientations(o: Orient) -> tuple[str, ...]:
 
 
 def _policy_factories(names: str) -> dict:
-    from baselines.registry import policy_factory
+    from .policy_names import policy_factory
 
     out = {}
     for name in [n.strip() for n in names.split(",") if n.strip()]:
@@ -67,7 +67,7 @@ def _check_records(records: Optional[Path]) -> None:
 
 
 def _check_structure(structure: str, records: Optional[Path]) -> None:
-    from .building import resolve_superstructure
+    from .plant.building import resolve_superstructure
 
     try:
         resolve_superstructure(structure, records)
@@ -105,9 +105,9 @@ def info(records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT) 
     """Model summary: periods, masses, devices, records available."""
     from rich.console import Console
 
-    from .building import resolve_superstructure
+    from .plant.building import resolve_superstructure
     from .ground_motions import load_suite, suite_names
-    from .model import BuildingModel
+    from .plant.model import BuildingModel
 
     _check_records(records)
     _check_structure(structure, records)
@@ -132,8 +132,8 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
              intensity: float = typer.Option(1.0, "--intensity", min=1e-6),
              suite: str = typer.Option("benchmark", "--suite")) -> None:
     """J1–J9 tables of the baselines (thesis Tables 5.1/5.2) on a suite of records."""
-    from .evaluation import evaluate as run
-    from .evaluation import progress_total, render, render_rich, write_atomic
+    from .evaluation.harness import evaluate as run
+    from .evaluation.harness import progress_total, render, render_rich, write_atomic
 
     factories = _policy_factories(policies)
     _check_out(out)
@@ -155,7 +155,7 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
     if out is not None:
         write_atomic(out, text)
     if plots is not None:
-        from .figures import write_case_figures
+        from .evaluation.figures import write_case_figures
 
         write_case_figures(plots, factories, records_dir=records, structure=structure,
                            record="El Centro", orientation=orients[0])
@@ -168,7 +168,7 @@ def plot(record: str = typer.Option("El Centro", "--record"),
          structure: str = STRUCTURE_OPT,
          out: Path = typer.Option(Path("figures"), "--out", help="folder for the PNG files")) -> None:
     """Thesis figs 5.6–5.14 for one record: responses, forces, commands, loops, J bars."""
-    from .figures import write_case_figures
+    from .evaluation.figures import write_case_figures
 
     factories = _policy_factories(policies)
     if orientation == Orient.both:
@@ -188,14 +188,15 @@ def bench(policy: str = typer.Option("hierarchical", "--policy"),
           smoke: bool = typer.Option(False, "--smoke", help="tiny sizes, for CI"),
           out: Optional[Path] = typer.Option(None, "--out", help="also write the figures as JSON")) -> None:
     """Speed figures: decision time of a policy, env steps/s, vector env, full evaluation."""
-    from .bench import run_bench
+    from .evaluation.bench import run_bench
+    from .policy_names import scripted_factories
 
     factories = _policy_factories(policy)
     _check_out(out)
-    report = run_bench(factories, records_dir=records, structure=structure, smoke=smoke)
+    report = run_bench(factories, scripted_factories(), records_dir=records, structure=structure, smoke=smoke)
     typer.echo(report.text)
     if out is not None:
-        from .evaluation import write_atomic
+        from .evaluation.harness import write_atomic
 
         write_atomic(out, report.json)
 

@@ -30,14 +30,14 @@ def records_dir() -> Path:
 @pytest.fixture(scope="session")
 def exact_structure():
     _need(STRUC)
-    from mr_isolation_env.building import load_superstructure
+    from mr_isolation_env.plant.building import load_superstructure
 
     return load_superstructure(STRUC)
 
 
 @pytest.fixture(scope="session")
 def exact_model(exact_structure):
-    from mr_isolation_env.model import BuildingModel
+    from mr_isolation_env.plant.model import BuildingModel
 
     return BuildingModel(superstructure=exact_structure)
 

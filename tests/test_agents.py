@@ -12,8 +12,8 @@ pytest.importorskip("stable_baselines3")
 
 def test_train_save_load_evaluate(tmp_path):
     from agents.train import train
-    from baselines.registry import policy_factory
-    from mr_isolation_env.evaluation import evaluate
+    from mr_isolation_env.policy_names import policy_factory
+    from mr_isolation_env.evaluation.harness import evaluate
 
     path = train("ppo", 256, out=tmp_path / "ppo", n_envs=2, seed=0,
                  config={"records": ["Erzinkan"]},
@@ -35,7 +35,7 @@ def test_train_save_load_evaluate(tmp_path):
 
 
 def test_unknown_algorithm_and_missing_model(tmp_path):
-    from agents.policy import load_model
+    from agents.loading import load_model
     from agents.train import train
 
     with pytest.raises(ValueError, match="unknown algorithm"):

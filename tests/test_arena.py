@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mr_isolation_env.arena import Arena
+from mr_isolation_env.sim.arena import Arena
 
 
 def test_views_share_one_buffer_in_order():

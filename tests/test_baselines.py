@@ -21,10 +21,10 @@ from baselines import (
     policy_factory,
 )
 from baselines.hierarchical import DEFAULT_ZETA_KN, hierarchical_commands
-from mr_isolation_env.criteria import J_NAMES, criteria
-from mr_isolation_env.env import MRBaseIsolationEnv
-from mr_isolation_env.inverse import THESIS_INVERSE
-from mr_isolation_env.simulation import simulate, simulate_batch, uncontrolled_response
+from mr_isolation_env.criteria.indices import J_NAMES, criteria
+from mr_isolation_env.envs.env import MRBaseIsolationEnv
+from mr_isolation_env.plant.inverse import THESIS_INVERSE
+from mr_isolation_env.sim.simulation import simulate, simulate_batch, uncontrolled_response
 
 from .conftest import BENCH_NAMES
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mr_isolation_env.criteria import criteria, response_peaks
-from mr_isolation_env.model import BuildingModel
-from mr_isolation_env.simulation import simulate, uncontrolled_response
+from mr_isolation_env.criteria.indices import criteria, response_peaks
+from mr_isolation_env.plant.model import BuildingModel
+from mr_isolation_env.sim.simulation import simulate, uncontrolled_response
 
 from .conftest import BENCH_NAMES
 

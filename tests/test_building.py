@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 
-from mr_isolation_env.building import (
+from mr_isolation_env.plant.building import (
     BEARING_XY_M,
     FIXED_BASE_OMEGA2,
     FLOOR_MASSES_T,
@@ -17,7 +17,7 @@ from mr_isolation_env.building import (
     shear_chain_stiffness,
     solve_shear_chain,
 )
-from mr_isolation_env.model import BuildingModel
+from mr_isolation_env.plant.model import BuildingModel
 
 
 def test_reconstruction_periods_match_published_to_1e_6():

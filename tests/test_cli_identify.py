@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from mr_isolation_env import damper as D
+from mr_isolation_env.plant import damper as D
 from mr_isolation_env.cli import app
 
 COLUMNS = ["v", "kappa_x", "kappa_xdot", "kappa_w", "rho", "n", "sigma"]

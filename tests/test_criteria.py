@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mr_isolation_env.criteria import criteria, response_peaks
-from mr_isolation_env.model import BuildingModel
-from mr_isolation_env.simulation import DT, simulate, uncontrolled_response
+from mr_isolation_env.criteria.indices import criteria, response_peaks
+from mr_isolation_env.plant.model import BuildingModel
+from mr_isolation_env.sim.simulation import DT, simulate, uncontrolled_response
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,7 @@ def test_devices_take_a_large_share_of_input_energy(elcentro):
 def test_running_criteria_equal_history_criteria(elcentro):
     """The env's step-by-step accumulators give the J of the stored history, and the
     reward terms peak at exactly 1 for the uncontrolled building normalised by itself."""
-    from mr_isolation_env.running_criteria import (
+    from mr_isolation_env.criteria.running import (
         N_ACC,
         accumulate_lanes,
         criteria_from_running,
@@ -85,7 +85,7 @@ def test_running_criteria_equal_history_criteria(elcentro):
 
 
 def test_uncontrolled_terms_peak_at_one(elcentro):
-    from mr_isolation_env.running_criteria import N_ACC, accumulate_lanes, normaliser
+    from mr_isolation_env.criteria.running import N_ACC, accumulate_lanes, normaliser
 
     m = BuildingModel()
     unc = uncontrolled_response(m, elcentro)

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mr_isolation_env.damper import (
+from mr_isolation_env.plant.damper import (
     DamperParameters,
     advance_w,
     driver_lag,
@@ -77,7 +77,7 @@ def test_loop_figure_saved(tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from mr_isolation_env.plots import damper_loops_figure, save_figure
+    from mr_isolation_env.envs.rendering import damper_loops_figure, save_figure
 
     out = save_figure(damper_loops_figure(), tmp_path / "loops.png")
     assert out.stat().st_size > 10_000
@@ -132,7 +132,7 @@ def test_bad_parameters_raise():
 def _fine_reference(w0, dd, rho, sig, n, x_step):
     from numba import njit
 
-    from mr_isolation_env.damper import _dw_dd
+    from mr_isolation_env.plant.damper import _dw_dd
 
     @njit
     def run(w0, dd):
@@ -158,7 +158,7 @@ def test_w_update_against_fine_reference():
     """One stroke update (all shortcuts: saturation, closed form, Taylor, RK4) against RK4
     with a 2500× smaller step, over random starts and strokes ρ|Δd| ∈ [1e-4, 1], half of
     them starting within 0.05 of w = 0 where |w|^n is least smooth."""
-    from mr_isolation_env.damper import advance_w_params
+    from mr_isolation_env.plant.damper import advance_w_params
 
     rho, sig, n = 648.95, 0.76, 1.45
     rng = np.random.default_rng(1)

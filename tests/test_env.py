@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mr_isolation_env  # noqa: F401  (registers the env)
-from mr_isolation_env.env import MRBaseIsolationEnv
+from mr_isolation_env.envs.env import MRBaseIsolationEnv
 
 SHORT = {"records": ["El Centro"]}
 
@@ -97,8 +97,8 @@ def test_episode_truncates_with_J_in_info():
 
 
 def test_episode_J_equals_library_criteria():
-    from mr_isolation_env.criteria import criteria
-    from mr_isolation_env.simulation import simulate, uncontrolled_response
+    from mr_isolation_env.criteria.indices import criteria
+    from mr_isolation_env.sim.simulation import simulate, uncontrolled_response
 
     e = MRBaseIsolationEnv()
     e.reset(seed=0, options={"record": "Kobe", "orientation": "FP-x/FN-y"})
@@ -238,7 +238,7 @@ def test_copied_env_continues_identically(how):
         o2, r2, _, _, i2 = twin.step(a)
         assert np.array_equal(o1, o2) and r1 == r2 and i1["terms"] == i2["terms"]
     assert env.episode_criteria() == twin.episode_criteria()
-    from mr_isolation_env.running_criteria import A_N
+    from mr_isolation_env.criteria.running import A_N
 
     twin.reset(seed=5)  # reset zeroes the state the fused step then reads
     assert twin.simulator.w.sum() == 0.0 and twin._acc[0, A_N] == 1.0

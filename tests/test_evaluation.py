@@ -13,11 +13,11 @@ import pandas as pd
 import pytest
 
 from baselines import ClippedOptimal, Hierarchical, PassiveOff, PassiveOn
-from mr_isolation_env.criteria import J_NAMES, criteria
-from mr_isolation_env.env import MRBaseIsolationEnv
-from mr_isolation_env.evaluation import COLUMNS, evaluate, render, write_atomic
+from mr_isolation_env.criteria.indices import J_NAMES, criteria
+from mr_isolation_env.envs.env import MRBaseIsolationEnv
+from mr_isolation_env.evaluation.harness import COLUMNS, evaluate, render, write_atomic
 from mr_isolation_env.ground_motions import get_record
-from mr_isolation_env.simulation import simulate, uncontrolled_response
+from mr_isolation_env.sim.simulation import simulate, uncontrolled_response
 
 HEADER = ["record", "orientation", "policy", "stand_in", *[f"J{i}" for i in range(1, 10)]]
 RECS = ["El Centro", "Rinaldi"]

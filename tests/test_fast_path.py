@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mr_isolation_env.criteria import criteria
-from mr_isolation_env.simulation import (
+from mr_isolation_env.criteria.indices import criteria
+from mr_isolation_env.sim.simulation import (
     Simulator,
     simulate,
     simulate_batch,
@@ -28,7 +28,7 @@ def test_passive_trajectories_agree_to_1e_8(exact_model, bench_ground, name, ori
 
 def test_switching_policy_J_agree(exact_model, bench_ground):
     from baselines import Hierarchical
-    from mr_isolation_env.evaluation import make_env
+    from mr_isolation_env.evaluation.harness import make_env
 
     env = make_env("embedded")
     for name in ("Newhall", "Sylmar"):
@@ -42,7 +42,7 @@ def test_switching_policy_J_agree(exact_model, bench_ground):
 
 
 def test_batch_lanes_equal_single_runs(bench_ground):
-    from mr_isolation_env.model import BuildingModel
+    from mr_isolation_env.plant.model import BuildingModel
 
     m = BuildingModel()
     gs = [np.ascontiguousarray(bench_ground(n)[:1500]) for n in ("Kobe", "Sylmar", "Ji-Ji")]
@@ -69,7 +69,7 @@ def test_batch_lanes_equal_single_runs(bench_ground):
 
 
 def test_modal_state_reconstructs_dense_state():
-    from mr_isolation_env.model import BuildingModel
+    from mr_isolation_env.plant.model import BuildingModel
 
     m = BuildingModel()
     a, b = Simulator(m, 2, fast=True), Simulator(m, 2, fast=False)

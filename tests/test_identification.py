@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mr_isolation_env import damper as D
+from mr_isolation_env.plant import damper as D
 from mr_isolation_env import identification as I
 
 PARAMS = ("kappa_x", "kappa_xdot", "kappa_w", "rho", "n", "sigma")

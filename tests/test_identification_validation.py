@@ -37,9 +37,9 @@ EPS_LIMIT = 0.02
 def runs(records_dir):
     """[(record name, ResponseHistory)] of the hierarchical controller on the 7 records."""
     from baselines import Hierarchical
-    from mr_isolation_env.env import MRBaseIsolationEnv
+    from mr_isolation_env.envs.env import MRBaseIsolationEnv
     from mr_isolation_env.ground_motions import load_suite
-    from mr_isolation_env.simulation import simulate_batch
+    from mr_isolation_env.sim.simulation import simulate_batch
 
     env = MRBaseIsolationEnv({"structure": "exact", "records_dir": str(records_dir)})
     pol = Hierarchical.from_env(env)
@@ -53,7 +53,7 @@ def runs(records_dir):
 @pytest.fixture(scope="module")
 def fitted():
     """Re-identified and re-fitted models of the package's damper (default device)."""
-    from mr_isolation_env.damper import DamperParameters
+    from mr_isolation_env.plant.damper import DamperParameters
 
     sweep = I.identify_sweep()
     sweep2 = I.identify_sweep(model="two_term")

@@ -7,9 +7,9 @@ import pytest
 from scipy import signal
 from scipy.integrate import solve_ivp
 
-from mr_isolation_env.criteria import criteria
-from mr_isolation_env.damper import _kw
-from mr_isolation_env.simulation import DT, simulate, uncontrolled_response
+from mr_isolation_env.criteria.indices import criteria
+from mr_isolation_env.plant.damper import _kw
+from mr_isolation_env.sim.simulation import DT, simulate, uncontrolled_response
 
 from .conftest import BENCH_NAMES
 

@@ -1,7 +1,7 @@
 """Inverse MR-damper model with passivity and limitation (SPEC §3, thesis ch. 3).
 
 The forward model the checks use is written out here from SPEC §3 (not taken from the
-package), so a wrong coefficient or segment in ``mr_isolation_env.inverse`` shows up.
+package), so a wrong coefficient or segment in ``mr_isolation_env.plant.inverse`` shows up.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from mr_isolation_env.inverse import THESIS_INVERSE, InverseModel, inverse_command
+from mr_isolation_env.plant.inverse import THESIS_INVERSE, InverseModel, inverse_command
 
 # SPEC §3: simplified model r ≈ κ_x d + (κ_ẋa + κ_ẋb v) ḋ + (κ_wa + κ_wb v) sgn(ḋ)
 KX, KXD_A, KXD_B = 207.0, 89.64, 292.0

@@ -8,8 +8,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import mr_isolation_env  # noqa: F401
-from mr_isolation_env.env import MRBaseIsolationEnv
-from mr_isolation_env.vector_env import MRBaseIsolationVectorEnv
+from mr_isolation_env.envs.env import MRBaseIsolationEnv
+from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
 
 OPTS = {"record": "Erzinkan", "orientation": "FP-y/FN-x"}
 

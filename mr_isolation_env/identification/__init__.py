@@ -16,6 +16,9 @@ Typical use::
     params = fit_voltage_functions(sweep)    # a damper.DamperParameters
 
 Units: kN, m, s; voltages normalised (1 = 10 V).
+
+May import: :mod:`~mr_isolation_env.plant` (the damper model it identifies) and
+:mod:`mr_isolation_env.atomic`. Never the simulator, the envs or a policy.
 """
 
 from .appendix_a import AppendixAResult, DesignPoints, appendix_a_steps, local_fit

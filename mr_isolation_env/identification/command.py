@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..atomic import write_text_atomic
-from ..damper import DamperParameters
+from ..plant.damper import DamperParameters
 from .excitation import synthetic_history
 from .plots import plot_force_comparison, plot_identification_steps, plot_parameters
 from .procedure import (

@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 from scipy import signal
 
-from ..damper import DEFAULT_ETA, driver_lag
+from ..plant.damper import DEFAULT_ETA, driver_lag
 from ._checks import as_series, positive
 
 #: large sinusoid for κ_x (thesis §2.5): amplitude (m), frequency (Hz), cycles, dt (s)

@@ -14,7 +14,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..damper import DamperParameters, voltage_functions
+from ..plant.damper import DamperParameters, voltage_functions
 from .procedure import RECORD_COLUMNS, IdentificationResult
 from .thesis_data import thesis_table_2_3
 

@@ -25,7 +25,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from ..damper import DamperParameters, run_constant_voltage
+from ..plant.damper import DamperParameters, run_constant_voltage
 from ._checks import series_set
 from .appendix_a import (
     MIN_REACH,

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from ..damper import W_STEP, advance_w_params
+from ..plant.damper import W_STEP, advance_w_params
 from ._checks import as_series, positive
 from .voltage_fit import THESIS_DECAYS, check_sweep, fit_exponential
 

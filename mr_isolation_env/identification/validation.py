@@ -17,7 +17,7 @@ from typing import Callable, Union
 
 import numpy as np
 
-from ..damper import DamperParameters, run_constant_voltage
+from ..plant.damper import DamperParameters, run_constant_voltage
 from ._checks import as_series, positive, series_set
 from .excitation import History
 from .two_term import TwoTermParameters, simulate_two_term

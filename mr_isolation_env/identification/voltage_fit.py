@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from ..damper import DEFAULT_ETA, PARAMETER_NAMES, DamperParameters, voltage_functions
+from ..plant.damper import DEFAULT_ETA, PARAMETER_NAMES, DamperParameters, voltage_functions
 from .procedure import RECORD_COLUMNS
 
 #: initial (thesis Table 2.4) decay constants c of n, ρ, σ

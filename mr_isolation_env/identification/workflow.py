@@ -14,7 +14,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from ..damper import DamperParameters
+from ..plant.damper import DamperParameters
 from .excitation import History, synthetic_history
 from .procedure import DEFAULT_VOLTAGES, Device, ModelDevice, identify_sweep
 from .two_term import TwoTermParameters, fit_two_term

@@ -16,11 +16,11 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .atomic import write_text_atomic
-from .batch_runner import run_peaks_batch
-from .criteria import J_NAMES, criteria
-from .ground_motions import ORIENTATIONS, get_record, load_suite
-from .simulation import N_SUB
+from ..atomic import write_text_atomic
+from ..sim.batch_runner import run_peaks_batch
+from ..criteria.indices import J_NAMES, criteria
+from ..ground_motions import ORIENTATIONS, get_record, load_suite
+from ..sim.simulation import N_SUB
 
 Factory = Callable[[Any], Any]
 COLUMNS = ("record", "orientation", "policy", "stand_in", *J_NAMES)
@@ -31,7 +31,7 @@ EXTRA_COLUMNS = ("label",)
 def make_env(structure: str | os.PathLike = "embedded", records_dir: str | os.PathLike | None = None,
              suite: str = "benchmark", n_sub: int = N_SUB, **config: Any):
     """An env configured for evaluation (the model and layout the policies are built from)."""
-    from .env import MRBaseIsolationEnv
+    from ..envs.env import MRBaseIsolationEnv
 
     return MRBaseIsolationEnv({"structure": str(structure),
                                "records_dir": str(records_dir) if records_dir else None,

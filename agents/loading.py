@@ -1,4 +1,4 @@
-"""Learned policies behind the common policy interface: ``sb3:PATH`` in the registry.
+"""Loading learned policies behind the common policy interface (``sb3:PATH``, ``agent:NAME``).
 
 ``SB3Policy`` loads a Stable-Baselines3 model saved by :mod:`agents.train` (PPO, SAC,
 TD3, A2C, DDPG) and maps its actions back to commands in [0, 1] (models trained on
@@ -62,19 +62,13 @@ class SB3Policy:
     __call__ = act
 
 
-def _sb3_factory(path: str):
-    policy = SB3Policy.load(path)
+def factory(prefix: str, arg: str):
+    """The factory behind ``sb3:PATH`` (see :mod:`mr_isolation_env.policy_names`)."""
+    if prefix != "sb3":
+        raise KeyError(f"unknown agent prefix {prefix!r}")
+    policy = SB3Policy.load(arg)
 
-    def factory(env=None) -> SB3Policy:
+    def make(env=None) -> SB3Policy:
         return policy
 
-    return factory
-
-
-def _register() -> None:
-    from baselines.registry import register_prefix
-
-    register_prefix("sb3", _sb3_factory)
-
-
-_register()
+    return make

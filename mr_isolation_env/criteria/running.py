@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .compiled import PARALLEL_MIN_LANES, renamed
-from .criteria import J_NAMES, ResponsePeaks
-from .responses import OUTPUTS
+from ..compiled import PARALLEL_MIN_LANES, renamed
+from .indices import J_NAMES, ResponsePeaks
+from ..plant.responses import OUTPUTS
 
 # accumulator layout (per lane)
 A_V0, A_V1, A_ISO, A_DRIFT, A_ACC, A_FORCE = 0, 1, 2, 3, 4, 5
@@ -143,7 +143,7 @@ def peaks_from_running(a: np.ndarray) -> ResponsePeaks:
 
 def criteria_from_running(a: np.ndarray, uncontrolled: ResponsePeaks) -> dict[str, float]:
     """J1–J9 from one lane's accumulator (equals :func:`.criteria.criteria` on the history)."""
-    from .criteria import criteria
+    from .indices import criteria
 
     return criteria(peaks_from_running(a), uncontrolled)
 

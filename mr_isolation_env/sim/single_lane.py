@@ -16,7 +16,7 @@ from numba import njit
 
 from .fast_kernel import outputs_lanes_modal, step_lanes_modal
 from .kernel import clip_commands
-from .running_criteria import observe_lanes
+from ..criteria.running import observe_lanes
 
 #: :func:`env_step` return codes
 OK, BAD_ACTION, BAD_RESPONSE = 0, 1, 2

@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-from .building import BEARING_XY_M, DEVICE_LOCATIONS_XY_M
-from .responses import OUTPUTS
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .env import MRBaseIsolationEnv
+from ..plant.building import BEARING_XY_M, DEVICE_LOCATIONS_XY_M
+from ..plant.responses import OUTPUTS
 
 #: outline of the L-shaped base (m, base coordinates), SPEC §1.3
 BASE_OUTLINE_XY_M = np.array([(-17.25, -47.79), (12.53, -47.79), (12.53, -11.16), (32.83, -11.16),
@@ -31,7 +28,7 @@ def _pyplot():
     return plt
 
 
-def render_plan_view(env: "MRBaseIsolationEnv", fig=None):
+def render_plan_view(env: Any, fig=None):
     """Plan view of the base: bearings, devices with force arrows, and the base orbit.
 
     Returns ``(figure, rgb array (H, W, 3) uint8)``.
@@ -75,7 +72,7 @@ def render_plan_view(env: "MRBaseIsolationEnv", fig=None):
 
 def save_figure(fig, path: str | Path) -> Path:
     """Save a figure as PNG atomically (temp file + rename) and close it."""
-    from .atomic import write_atomic_with
+    from ..atomic import write_atomic_with
 
     plt = _pyplot()
     path = Path(path)
@@ -88,7 +85,7 @@ def save_figure(fig, path: str | Path) -> Path:
 
 def damper_loops_figure(voltages=(0.0, 0.5, 1.0), amplitude: float = 0.5, freq: float = 0.25):
     """Force–displacement and force–velocity loops under a sinusoid (thesis fig. 2.13)."""
-    from .damper import run_constant_voltage
+    from ..plant.damper import run_constant_voltage
 
     plt = _pyplot()
     dt = 5e-4

@@ -17,12 +17,12 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .criteria import J_NAMES, criteria
-from .evaluation import make_env
-from .ground_motions import get_record
-from .plots import _pyplot, save_figure
-from .responses import ResponseHistory
-from .simulation import simulate, uncontrolled_response
+from ..criteria.indices import J_NAMES, criteria
+from .harness import make_env
+from ..ground_motions import get_record
+from ..envs.rendering import _pyplot, save_figure
+from ..plant.responses import ResponseHistory
+from ..sim.simulation import simulate, uncontrolled_response
 
 
 def run_case(factory: Callable[[Any], Any], env, ground: np.ndarray) -> tuple[ResponseHistory, np.ndarray | None]:

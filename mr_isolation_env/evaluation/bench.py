@@ -96,9 +96,9 @@ def decision_times(factory: Callable[[Any], Any], record: str = "El Centro",
                    orientation: str = "FP-y/FN-x", records_dir=None, structure="embedded",
                    max_steps: int | None = None) -> dict[str, float]:
     """Per-control-step decision time of a policy (µs): median and p99 over one record."""
-    from .evaluation import make_env
-    from .ground_motions import get_record
-    from .simulation import simulate
+    from .harness import make_env
+    from ..ground_motions import get_record
+    from ..sim.simulation import simulate
 
     env = make_env(structure, records_dir)
     policy = factory(env)
@@ -138,19 +138,20 @@ class BenchReport:
         return json.dumps(self.data, indent=1, default=str)
 
 
-def run_bench(factories: Mapping[str, Callable[[Any], Any]], records_dir=None,
+def run_bench(factories: Mapping[str, Callable[[Any], Any]],
+              baselines: Mapping[str, Callable[[Any], Any]], records_dir=None,
               structure: str = "embedded", smoke: bool = False, repeats: int = 3) -> BenchReport:
-    """All speed figures in one report (``smoke``: tiny sizes for CI, no thresholds)."""
-    from baselines.registry import POLICY_NAMES, policy_factory
+    """All speed figures in one report (``smoke``: tiny sizes for CI, no thresholds).
 
-    from .evaluation import evaluate
+    ``factories`` are timed one by one; the full evaluation runs ``baselines`` plus them."""
+    from .harness import evaluate
 
     rep = BenchReport()
     for k, v in machine().items():
         rep.add(f"machine.{k}", k, v, "{}")
     reps = 1 if smoke else repeats
     t0 = time.perf_counter()
-    from .env import MRBaseIsolationEnv
+    from ..envs.env import MRBaseIsolationEnv
 
     MRBaseIsolationEnv().reset(seed=0)
     rep.add("import_and_first_reset_s", "first env reset incl. compile/cache load (s)",
@@ -172,7 +173,7 @@ def run_bench(factories: Mapping[str, Callable[[Any], Any]], records_dir=None,
     n_vec = 8 if smoke else 256
     rep.add("vector_env_steps_per_s", f"vector env N={n_vec} (env-steps/s)",
             vector_steps_per_second(n_vec, 50 if smoke else 400, reps, config=cfg))
-    pols = {n: policy_factory(n) for n in POLICY_NAMES}
+    pols = dict(baselines)
     pols.update(factories)
     t = time.perf_counter()
     df = evaluate(pols, **kw)

@@ -29,17 +29,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .arena import Arena
-from .building import resolve_superstructure
-from .criteria import J_NAMES, TERM_NAMES
-from .damper import DEFAULT_ETA, DamperParameters
-from .ground_motions import ORIENTATIONS, get_record, load_suite
-from .model import N_DEVICES, BuildingModel, ControlModel
-from .observation import OBS_BOUND, ObservationLayout, Sensors, source_index
-from .responses import N_OUTPUTS, ResponseHistory
-from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_lanes
-from .simulation import DT, N_SUB, Simulator, uncontrolled_peaks
-from .single_lane import BAD_ACTION, BAD_RESPONSE, env_step
+from ..sim.arena import Arena
+from ..plant.building import resolve_superstructure
+from ..criteria.indices import J_NAMES, TERM_NAMES
+from ..plant.damper import DEFAULT_ETA, DamperParameters
+from ..ground_motions import ORIENTATIONS, get_record, load_suite
+from ..plant.model import N_DEVICES, BuildingModel, ControlModel
+from ..plant.observation import OBS_BOUND, ObservationLayout, Sensors, source_index
+from ..plant.responses import N_OUTPUTS, ResponseHistory
+from ..criteria.running import N_ACC, criteria_from_running, normaliser, observe_lanes
+from ..sim.simulation import DT, N_SUB, Simulator, uncontrolled_peaks
+from ..sim.single_lane import BAD_ACTION, BAD_RESPONSE, env_step
 
 _TRUE = np.ones(1, dtype=np.bool_)
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
@@ -55,7 +55,7 @@ def default_config() -> dict[str, Any]:
     ``intensity``: scale factor, a number or (low, high) drawn uniformly; ``structure``:
     ``"embedded"``, ``"exact"`` or a path; ``bearing_stiffness`` (kN/m), ``bearing_damping``
     (kN·s/m) per bearing; ``eta``: driver lag (1/s); ``n_sub``: sub-steps per 0.005 s;
-    ``observation``: field names (see :mod:`.observation`); ``sensor_noise``: RMS
+    ``observation``: field names (see :mod:`mr_isolation_env.plant.observation`); ``sensor_noise``: RMS
     noise-to-signal; ``measurement_delay``: steps; ``reward_weights``: dict J1..J9;
     ``stroke_limit``: m or None.
     """
@@ -274,7 +274,7 @@ class MRBaseIsolationEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode")
             return None
-        from .plots import render_plan_view
+        from .rendering import render_plan_view
 
         self._fig, frame = render_plan_view(self, self._fig)
         if self.render_mode == "human":

@@ -12,11 +12,11 @@ from typing import Callable
 
 import numpy as np
 
-from .criteria import ResponsePeaks
-from .damper import W_STEP
-from .model import N_DEVICES, BuildingModel
-from .observation import OBS_BOUND, Sensors, source_index
-from .running_criteria import N_ACC, observe_kernel, peaks_from_running
+from ..criteria.indices import ResponsePeaks
+from ..plant.damper import W_STEP
+from ..plant.model import N_DEVICES, BuildingModel
+from ..plant.observation import OBS_BOUND, Sensors, source_index
+from ..criteria.running import N_ACC, observe_kernel, peaks_from_running
 from .simulation import DT, N_SUB, Simulator, padded_grounds, policy_commands, report_progress
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .damper import (
+from ..plant.damper import (
     SAT_TOL,
     _kw,
     _kxd,

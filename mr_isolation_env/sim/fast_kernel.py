@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .compiled import FASTMATH, renamed
+from ..compiled import FASTMATH, renamed
 from .kernel import (
     N_DEV,
     devices_correct,

@@ -14,8 +14,8 @@ from collections.abc import Callable
 import numpy as np
 
 from .arena import Arena
-from .compiled import PARALLEL_MIN_LANES
-from .damper import W_STEP
+from ..compiled import PARALLEL_MIN_LANES
+from ..plant.damper import W_STEP
 from .fast_kernel import (
     ModalPlant,
     modal_output_rows,
@@ -26,9 +26,9 @@ from .fast_kernel import (
     step_lanes_modal_parallel,
 )
 from .kernel import clip_commands, outputs_lanes, step_lanes
-from .model import N_DEVICES, N_STATE, BuildingModel
-from .observation import Sensors
-from .responses import N_OUTPUTS, ResponseHistory, output_maps
+from ..plant.model import N_DEVICES, N_STATE, BuildingModel
+from ..plant.observation import Sensors
+from ..plant.responses import N_OUTPUTS, ResponseHistory, output_maps
 
 #: control / observation period (s), SPEC §1.4
 DT = 0.005
@@ -286,7 +286,7 @@ def simulate(model: BuildingModel, ground: np.ndarray, policy: Policy | None = N
     """Run one record (ground (N,2), m/s², sampled at dt) under ``policy``.
 
     ``policy(observation) -> 16 commands`` is called at every t_k with the observation
-    of the sample at t_k (see :mod:`.observation`); its commands are clipped to [0,1]
+    of the sample at t_k (see :mod:`mr_isolation_env.plant.observation`); its commands are clipped to [0,1]
     and held until t_{k+1}. ``policy=None`` (or a model without devices) applies zero.
     """
     batch_policy = None
@@ -334,7 +334,7 @@ def uncontrolled_peaks(model: BuildingModel, grounds: list[np.ndarray], cache_ke
     Missing ones are simulated together, one lane each. ``cache_keys`` identify the
     excitations (e.g. (record label, source, orientation, intensity)).
     """
-    from .criteria import response_peaks
+    from ..criteria.indices import response_peaks
 
     unc = model.uncontrolled() if model.with_devices else model
     keys = [(unc.key, k, dt, n_sub) for k in cache_keys]

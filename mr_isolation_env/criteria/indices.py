@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import trapezoid
 
-from .responses import ResponseHistory, xy_norm
+from ..plant.responses import ResponseHistory, xy_norm
 
 J_NAMES = tuple(f"J{i}" for i in range(1, 10))
 

@@ -23,14 +23,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .criteria import J_NAMES, TERM_NAMES
+from ..criteria.indices import J_NAMES, TERM_NAMES
 from .env import MRBaseIsolationEnv
-from .ground_motions import get_record, load_suite
-from .kernel import clip_commands
-from .model import N_DEVICES
-from .observation import OBS_BOUND, source_index
-from .running_criteria import N_ACC, criteria_from_running, normaliser, observe_kernel
-from .simulation import DT, Simulator, uncontrolled_peaks
+from ..ground_motions import get_record, load_suite
+from ..sim.kernel import clip_commands
+from ..plant.model import N_DEVICES
+from ..plant.observation import OBS_BOUND, source_index
+from ..criteria.running import N_ACC, criteria_from_running, normaliser, observe_kernel
+from ..sim.simulation import DT, Simulator, uncontrolled_peaks
 
 
 class MRBaseIsolationVectorEnv(VectorEnv):
@@ -251,7 +251,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         return info
 
     def _unc_peaks(self, lane: int):
-        from .criteria import ResponsePeaks
+        from ..criteria.indices import ResponsePeaks
 
         n = self._norm[lane]
         return ResponsePeaks(V0=n[0], V1=n[1], iso=n[2], drift=n[3], acc=n[4], iso_rms=n[5],
