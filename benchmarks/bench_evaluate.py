@@ -10,8 +10,8 @@ from mr_isolation_env.evaluation.harness import evaluate
 
 if __name__ == "__main__":
     kw = {}
-    if len(sys.argv) > 1:  # a records folder → the exact structure next to it
-        kw = {"records_dir": sys.argv[1], "structure": "exact"}
+    if len(sys.argv) > 1:  # a structure name or path (default: the benchmark's, shipped)
+        kw = {"structure": sys.argv[1]}
     pols = {n: policy_factory(n) for n in POLICY_NAMES}
     print(machine())
     t = time.perf_counter()

@@ -60,7 +60,7 @@ def controlled_runs(records_dir: Path, orientations=ORIENTATIONS) -> dict:
     from mr_isolation_env.ground_motions import load_suite
     from mr_isolation_env.sim.simulation import simulate_batch
 
-    env = MRBaseIsolationEnv({"structure": "exact", "records_dir": str(records_dir)})
+    env = MRBaseIsolationEnv({"structure": "benchmark", "records_dir": str(records_dir)})
     pol = Hierarchical.from_env(env)
     records = load_suite("benchmark", records_dir)
     out = {}

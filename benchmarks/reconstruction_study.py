@@ -1,15 +1,14 @@
-"""Why the embedded shear-chain reconstruction over-predicts drift (docs/physics.md).
+"""Why the 'published' shear-chain reconstruction over-predicts drift (docs/physics.md).
 
 1. Solves the per-direction inverse eigenvalue problem of SPEC §1.2 from many random
    starts and lists the distinct real solutions: every one has a soft storey.
-2. With the benchmark's STRUC.mat (``../shared/benchmark`` or $MR_ISOLATION_STRUCTURE),
+2. With the benchmark's matrices (shipped in the package),
    prints the exact model's equivalent storey stiffness V_i/Δ_i under a mass-proportional
    load and the eigenvalues of its stiffness restricted to nearest-storey (shear-chain)
    terms: the exact structure is not a shear chain.
 
     python benchmarks/reconstruction_study.py [starts]
 """
-import os
 import sys
 from pathlib import Path
 
@@ -51,12 +50,7 @@ def main(starts: int = 300) -> None:
         print(f"{name}: {len(sols)} distinct shear chains from {starts} starts; softest storey / "
               f"median storey: {min(ratio):.2f} – {max(ratio):.2f}")
         print(f"  spec's solution (uniform start), ×{unit:.0e}: {b.solve_shear_chain(masses, b.FIXED_BASE_OMEGA2[name]) / unit}")
-    path = Path(os.environ.get("MR_ISOLATION_STRUCTURE",
-                               Path(__file__).resolve().parents[1] / "../shared/benchmark/structure/STRUC.mat"))
-    if not path.is_file():
-        print(f"(no {path}: skipping the exact structure)")
-        return
-    S = b.load_superstructure(path)
+    S = b.benchmark_superstructure()
     for j, (name, _, unit) in enumerate(DIRECTIONS):
         K, M = S.K[j::3, j::3], S.M[j::3, j::3]
         f = np.zeros(24)
@@ -64,7 +58,7 @@ def main(starts: int = 300) -> None:
         u = np.linalg.solve(S.K, f)[j::3]
         k_eq = np.cumsum(f[j::3][::-1])[::-1] / np.diff(np.r_[0.0, u])
         tri = np.triu(np.tril(K, 1), -1)
-        print(f"exact {name}: equivalent storey stiffness ×{unit:.0e}: {k_eq / unit}")
+        print(f"benchmark {name}: equivalent storey stiffness ×{unit:.0e}: {k_eq / unit}")
         print(f"  lowest eigenvalue of its nearest-storey part: {eigh(tri, M, eigvals_only=True)[0]:.0f} "
               f"(full block: {eigh(K, M, eigvals_only=True)[0]:.1f})")
 

@@ -66,11 +66,11 @@ def _check_records(records: Optional[Path]) -> None:
         raise typer.BadParameter(str(exc), param_hint="--records") from None
 
 
-def _check_structure(structure: str, records: Optional[Path]) -> None:
+def _check_structure(structure: str) -> None:
     from .plant.building import resolve_superstructure
 
     try:
-        resolve_superstructure(structure, records)
+        resolve_superstructure(structure)
     except (FileNotFoundError, ValueError) as exc:
         raise typer.BadParameter(str(exc), param_hint="--structure") from None
 
@@ -93,9 +93,10 @@ def _progress(total: int, description: str):
 
 
 RECORDS_OPT = typer.Option(None, "--records", help="folder with the benchmark's 7 record files "
-                           "(default: $MR_ISOLATION_RECORDS, else the embedded FEMA P695 stand-ins)")
-STRUCTURE_OPT = typer.Option("embedded", "--structure",
-                             help="'embedded' (reconstruction), 'exact' (STRUC.mat next to the records) or a path")
+                           "(default: $MR_ISOLATION_RECORDS, else the copy shipped in the package)")
+STRUCTURE_OPT = typer.Option("benchmark", "--structure",
+                             help="'benchmark' (the benchmark's matrices, shipped), 'published' "
+                             "(reconstruction from published constants) or a STRUC.mat path")
 POLICIES_OPT = typer.Option("passive-off,passive-on,hierarchical,clipped-optimal", "--policies",
                             help="comma-separated policy names (also sb3:PATH)")
 
@@ -110,9 +111,9 @@ def info(records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT) 
     from .plant.model import BuildingModel
 
     _check_records(records)
-    _check_structure(structure, records)
+    _check_structure(structure)
     console = Console()
-    m = BuildingModel(superstructure=resolve_superstructure(structure, records))
+    m = BuildingModel(superstructure=resolve_superstructure(structure))
     for k, v in m.summary().items():
         console.print(f"{k:>24}: {v}", highlight=False)
     console.print(f"{'suites':>24}: {', '.join(suite_names())}", highlight=False)
@@ -138,7 +139,7 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
     factories = _policy_factories(policies)
     _check_out(out)
     _check_records(records)
-    _check_structure(structure, records)
+    _check_structure(structure)
     orients = _orientations(orientation)
     total = progress_total(suite, records, None, orients, len(factories))
     with _progress(total, "simulating") as bar:
@@ -174,7 +175,7 @@ def plot(record: str = typer.Option("El Centro", "--record"),
     if orientation == Orient.both:
         raise typer.BadParameter("plot takes one orientation", param_hint="--orientation")
     _check_records(records)
-    _check_structure(structure, records)
+    _check_structure(structure)
     _check_record(record, records)
     paths = write_case_figures(out, factories, records_dir=records, structure=structure,
                                record=record, orientation=orientation.value)

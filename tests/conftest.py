@@ -1,4 +1,10 @@
-"""Shared fixtures: the benchmark validation data in ../shared/benchmark (skip when absent)."""
+"""Shared fixtures: the benchmark's data as the package ships it.
+
+``records_dir`` is a folder holding the shipped records written out in the benchmark's
+own text format (so ``--records DIR`` is exercised everywhere); ``SOURCE`` is the
+benchmark's source folder (``../shared/benchmark``), used only by the check that the
+shipped copy equals it (which skips when the folder is absent).
+"""
 
 from __future__ import annotations
 
@@ -10,29 +16,33 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-BENCHMARK = Path(__file__).resolve().parents[2] / "shared" / "benchmark"
-RECORDS = BENCHMARK / "records"
-STRUC = BENCHMARK / "structure" / "STRUC.mat"
+SOURCE = Path(__file__).resolve().parents[2] / "shared" / "benchmark"
 BENCH_NAMES = ("Newhall", "Sylmar", "El Centro", "Rinaldi", "Kobe", "Ji-Ji", "Erzinkan")
 
 
-def _need(path: Path) -> None:
-    if not path.exists():
-        pytest.skip(f"benchmark validation data not found at {path}")
+def write_benchmark_folder(folder: Path) -> Path:
+    """The shipped records as the benchmark's seven text files (cm/s², exact float64)."""
+    from mr_isolation_env.ground_motions import BENCHMARK_RECORDS, load_suite
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for entry, rec in zip(BENCHMARK_RECORDS, load_suite("benchmark")):
+        cols = np.column_stack([rec.fn, rec.fp]) * 100.0  # m/s² -> cm/s²
+        header = "".join(f"%{line}\n" for line in rec.metadata["header"].split("\n"))
+        body = "\n".join(f"{a!r}\t{b!r}" for a, b in cols.tolist())
+        (folder / entry.filename).write_text(header + body + "\n")
+    return folder
 
 
 @pytest.fixture(scope="session")
-def records_dir() -> Path:
-    _need(RECORDS)
-    return RECORDS
+def records_dir(tmp_path_factory) -> Path:
+    return write_benchmark_folder(tmp_path_factory.mktemp("benchmark") / "records")
 
 
 @pytest.fixture(scope="session")
 def exact_structure():
-    _need(STRUC)
-    from mr_isolation_env.plant.building import load_superstructure
+    from mr_isolation_env.plant.building import benchmark_superstructure
 
-    return load_superstructure(STRUC)
+    return benchmark_superstructure()
 
 
 @pytest.fixture(scope="session")

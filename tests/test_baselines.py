@@ -395,7 +395,7 @@ INDEPENDENT = [
 
 @pytest.fixture(scope="module")
 def exact_env(records_dir):
-    return MRBaseIsolationEnv({"structure": "exact", "records_dir": str(records_dir)})
+    return MRBaseIsolationEnv({"structure": "benchmark", "records_dir": str(records_dir)})
 
 
 @pytest.mark.parametrize("name, orientation, ref", INDEPENDENT)
@@ -427,5 +427,5 @@ def test_halving_substep_changes_mean_J_below_one_percent(exact_env, bench_groun
 
 
 def test_env_n_sub_config_reaches_the_simulator(records_dir):
-    env = MRBaseIsolationEnv({"structure": "exact", "records_dir": str(records_dir), "n_sub": 8})
+    env = MRBaseIsolationEnv({"structure": "benchmark", "records_dir": str(records_dir), "n_sub": 8})
     assert env.simulator.n_sub == 8

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mr_isolation_env.criteria.indices import criteria, response_peaks
+from mr_isolation_env.plant.building import published_superstructure
 from mr_isolation_env.plant.model import BuildingModel
 from mr_isolation_env.sim.simulation import simulate, uncontrolled_response
 
@@ -39,7 +40,7 @@ def test_uncontrolled_peak_base_displacement(exact_model, bench_ground, name):
 
 @pytest.fixture(scope="module")
 def reconstructed_vs_exact(exact_model, bench_ground):
-    rec = BuildingModel().uncontrolled()
+    rec = BuildingModel(superstructure=published_superstructure()).uncontrolled()
     ex = exact_model.uncontrolled()
     rows = []
     for name in BENCH_NAMES:

@@ -12,7 +12,7 @@ from mr_isolation_env.plant.building import (
     FLOOR_MASSES_T,
     bearing_geometry_matrix,
     load_superstructure,
-    reconstructed_superstructure,
+    published_superstructure,
     resolve_superstructure,
     shear_chain_stiffness,
     solve_shear_chain,
@@ -21,7 +21,7 @@ from mr_isolation_env.plant.model import BuildingModel
 
 
 def test_reconstruction_periods_match_published_to_1e_6():
-    s = reconstructed_superstructure()
+    s = published_superstructure()
     got = s.fixed_base_omega2()
     want = np.sort(np.concatenate(list(FIXED_BASE_OMEGA2.values())))
     np.testing.assert_allclose(got, want, rtol=1e-6)
@@ -31,7 +31,7 @@ def test_reconstruction_periods_match_published_to_1e_6():
 
 
 def test_reconstruction_is_uncoupled_with_5_percent_damping():
-    s = reconstructed_superstructure()
+    s = published_superstructure()
     lam, phi = eigh(s.K, s.M)
     zeta = np.diag(phi.T @ s.C @ phi) / (2 * np.sqrt(lam))
     np.testing.assert_allclose(zeta, 0.05, rtol=1e-9)
@@ -51,17 +51,17 @@ def test_shear_chain_solver_recovers_known_stiffnesses():
 def test_reconstruction_is_cheap_once_cached():
     import time
 
-    reconstructed_superstructure()
+    published_superstructure()
     t = time.perf_counter()
     for _ in range(100):
-        reconstructed_superstructure()
+        published_superstructure()
     assert time.perf_counter() - t < 0.01
 
 
 def test_bearing_geometry_and_isolated_period():
     H = bearing_geometry_matrix()
     assert H[0, 0] == 92 and H[1, 1] == 92
-    m = BuildingModel()
+    m = BuildingModel(superstructure=published_superstructure())
     summary = m.summary()
     # SPEC §1.3: isolated period ≈ 3.1 s, damping ≈ 3 %
     assert 3.0 < summary["isolated_period_s"] < 3.2
@@ -76,20 +76,35 @@ def test_exact_loader_reads_benchmark_file(exact_structure):
     np.testing.assert_allclose(s.storey_heights, [4.42] * 4 + [3.66] * 4)
     np.testing.assert_allclose(np.diag(s.M)[0::3], FLOOR_MASSES_T)
     # the benchmark's own H equals the one from the published bearing coordinates
-    import scipy.io
+    from importlib import resources
 
-    from .conftest import STRUC
-
-    raw = scipy.io.loadmat(STRUC, squeeze_me=True, struct_as_record=False)["STRUC"]
-    np.testing.assert_allclose(bearing_geometry_matrix(), raw.H, rtol=1e-6, atol=1e-6)
+    with np.load(resources.files("mr_isolation_env") / "data" / "benchmark_structure.npz") as raw:
+        np.testing.assert_allclose(bearing_geometry_matrix(), raw["H"], rtol=1e-6, atol=1e-6)
     # the exact model is coupled: its first periods differ from the published per-direction
     # values by ~1 % (0.897 s vs 0.892 s): record the fact so a loader mix-up shows
     np.testing.assert_allclose(s.fixed_base_omega2()[0], 49.03, rtol=2e-3)
 
 
-def test_resolve_exact_from_records_dir(records_dir, exact_structure):
-    s = resolve_superstructure("exact", records_dir)
-    np.testing.assert_array_equal(s.K, exact_structure.K)
+def test_resolve_names_and_paths(exact_structure, tmp_path):
+    assert resolve_superstructure() is resolve_superstructure("benchmark") is exact_structure
+    assert "published" in resolve_superstructure("published").source
+    # a path in the STRUC.mat layout still works: the shipped matrices written out and read back
+    import scipy.io
+
+    s = exact_structure
+    path = tmp_path / "STRUC.mat"
+    scipy.io.savemat(path, {"STRUC": {"M": s.M, "K": s.K, "C": s.C, "m": s.base_mass, "R": s.R,
+                                      "dh": s.storey_heights}})
+    back = resolve_superstructure(str(path))
+    np.testing.assert_array_equal(back.K, s.K)
+    np.testing.assert_array_equal(back.base_mass, s.base_mass)
+
+
+@pytest.mark.parametrize("bad", ["exact", "embedded", "benchmarks", ""])
+def test_unknown_structure_lists_valid_names(bad):
+    with pytest.raises(ValueError) as e:
+        resolve_superstructure(bad)
+    assert repr(bad) in str(e.value) and "'benchmark'" in str(e.value) and "'published'" in str(e.value)
 
 
 def test_loader_errors_name_file_and_field(tmp_path):

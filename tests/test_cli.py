@@ -46,7 +46,7 @@ def invoke(*args, env=None):
 def bench_csv(records_dir):
     """One full benchmark run on the exact structure, csv to stdout (≈ 30–40 s)."""
     t = time.perf_counter()
-    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact", "--format", "csv")
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "benchmark", "--format", "csv")
     assert res.exit_code == 0, res.output
     return res, time.perf_counter() - t
 
@@ -96,7 +96,7 @@ def test_evaluate_csv_values(bench_csv):
 def test_evaluate_out_file_atomic(records_dir, bench_csv, tmp_path):
     out = tmp_path / "res.csv"
     out.write_text("stale\n" * 1000)
-    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact", "--format", "csv",
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "benchmark", "--format", "csv",
                  "--policies", "passive-off", "--orientation", "FP-x/FN-y", "--out", str(out))
     assert res.exit_code == 0, res.output
     assert res.stdout.strip() == ""  # the results went to the file
@@ -114,7 +114,7 @@ def test_evaluate_out_file_atomic(records_dir, bench_csv, tmp_path):
 def test_evaluate_out_into_missing_folder_fails_before_simulating(records_dir, tmp_path):
     missing = tmp_path / "no_such_folder"
     t = time.perf_counter()
-    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact", "--format", "csv",
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "benchmark", "--format", "csv",
                  "--out", str(missing / "res.csv"))
     elapsed = time.perf_counter() - t
     assert res.exit_code != 0
@@ -163,10 +163,10 @@ def test_other_commands_report_missing_record_file(records_dir, tmp_path, comman
 
 
 def test_info_exact(records_dir):
-    res = invoke("info", "--records", str(records_dir), "--structure", "exact")
+    res = invoke("info", "--records", str(records_dir), "--structure", "benchmark")
     assert res.exit_code == 0, res.output
     out = res.stdout
-    assert "STRUC.mat" in out
+    assert "benchmark's matrices" in out
     m = re.search(r"fixed_base_periods_s:\s*\[([^\]]+)\]", out)
     periods = [float(x) for x in m.group(1).split(",")]
     assert len(periods) == 3 and all(0.5 < p < 1.0 for p in periods)
@@ -174,9 +174,9 @@ def test_info_exact(records_dir):
         assert re.search(rf"^\s+{re.escape(name)}\s+\d", out, flags=re.M), name
 
 
-def test_info_embedded_periods_are_published(monkeypatch):
+def test_info_published_periods_are_published(monkeypatch):
     monkeypatch.delenv("MR_ISOLATION_RECORDS", raising=False)
-    res = invoke("info")
+    res = invoke("info", "--structure", "published")
     assert res.exit_code == 0, res.output
     m = re.search(r"fixed_base_periods_s:\s*\[([^\]]+)\]", res.stdout)
     periods = [float(x) for x in m.group(1).split(",")]
@@ -186,7 +186,13 @@ def test_info_embedded_periods_are_published(monkeypatch):
     assert 3.0 < iso < 3.2
     for name in BENCH_NAMES:
         assert name in res.stdout
-    assert "Kobe*" in res.stdout  # embedded stand-ins are labelled
+    assert "'published'" in res.stdout and "*" not in res.stdout  # labelled; no stand-ins
+
+
+def test_unknown_structure_is_a_clear_error():
+    res = invoke("info", "--structure", "exact")
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit)
+    assert "'benchmark'" in flat(res.output) and "'published'" in flat(res.output)
 
 
 PLOT_FILES = {"responses_hierarchical.png", "responses_passive-on.png",
@@ -198,7 +204,7 @@ PLOT_FILES = {"responses_hierarchical.png", "responses_passive-on.png",
 @pytest.fixture(scope="module")
 def plot_run(records_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("plot") / "figs"
-    res = invoke("plot", "--records", str(records_dir), "--structure", "exact", "--record", "El Centro",
+    res = invoke("plot", "--records", str(records_dir), "--structure", "benchmark", "--record", "El Centro",
                  "--orientation", "FP-y/FN-x", "--policies", "hierarchical,passive-on", "--out", str(out))
     return res, out
 
@@ -225,8 +231,8 @@ def test_plot_files_follow_umask(plot_run):
 
 @pytest.fixture(scope="module")
 def default_run():
-    """``mr-isolation evaluate`` with no arguments (embedded structure and records, unless
-    MR_ISOLATION_RECORDS names a folder): slow, run once."""
+    """``mr-isolation evaluate`` with no arguments (the shipped benchmark structure and
+    records, unless MR_ISOLATION_RECORDS names a folder): slow, run once."""
     res = invoke("evaluate")
     return res
 
@@ -249,7 +255,7 @@ def test_evaluate_default_table_shows_whole_values(default_run):
 
 
 def test_evaluate_plots_option_writes_figures(records_dir, tmp_path):
-    res = invoke("evaluate", "--records", str(records_dir), "--structure", "exact",
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "benchmark",
                  "--policies", "hierarchical", "--orientation", "FP-y/FN-x", "--format", "csv",
                  "--plots", str(tmp_path / "figs"))
     assert res.exit_code == 0, res.output

@@ -30,7 +30,7 @@ def test_switching_policy_J_agree(exact_model, bench_ground):
     from baselines import Hierarchical
     from mr_isolation_env.evaluation.harness import make_env
 
-    env = make_env("embedded")
+    env = make_env("benchmark")
     for name in ("Newhall", "Sylmar"):
         g = bench_ground(name, "FP-x/FN-y")
         unc = uncontrolled_response(exact_model, g)

@@ -53,7 +53,8 @@ def default_config() -> dict[str, Any]:
     ``suite``: training suite name; ``records``: names to draw from (None = all);
     ``records_dir``: folder with the benchmark's files; ``orientations``: tuple drawn from;
     ``intensity``: scale factor, a number or (low, high) drawn uniformly; ``structure``:
-    ``"embedded"``, ``"exact"`` or a path; ``bearing_stiffness`` (kN/m), ``bearing_damping``
+    ``"benchmark"`` (the shipped matrices), ``"published"`` (the reconstruction) or a
+    path to a STRUC.mat-layout file; ``bearing_stiffness`` (kN/m), ``bearing_damping``
     (kN·s/m) per bearing; ``eta``: driver lag (1/s); ``n_sub``: sub-steps per 0.005 s;
     ``observation``: field names (see :mod:`mr_isolation_env.plant.observation`); ``sensor_noise``: RMS
     noise-to-signal; ``measurement_delay``: steps; ``reward_weights``: dict J1..J9;
@@ -61,7 +62,7 @@ def default_config() -> dict[str, Any]:
     """
     return {
         "suite": "benchmark", "records": None, "records_dir": None,
-        "orientations": ORIENTATIONS, "intensity": 1.0, "structure": "embedded",
+        "orientations": ORIENTATIONS, "intensity": 1.0, "structure": "benchmark",
         "bearing_stiffness": None, "bearing_damping": None, "eta": DEFAULT_ETA,
         "n_sub": N_SUB, "observation": ("base_disp", "base_vel", "force"),
         "sensor_noise": 0.0, "measurement_delay": 0,
@@ -83,7 +84,7 @@ class MRBaseIsolationEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
         self.render_mode = render_mode
         cfg = self.config
-        sup = resolve_superstructure(cfg["structure"], cfg["records_dir"])
+        sup = resolve_superstructure(cfg["structure"])
         kwargs = {}
         if cfg["bearing_stiffness"] is not None:
             kwargs["bearing_stiffness"] = float(cfg["bearing_stiffness"])

@@ -93,7 +93,7 @@ def vector_steps_per_second(num_envs: int = 256, n_steps: int = 400, repeats: in
 
 
 def decision_times(factory: Callable[[Any], Any], record: str = "El Centro",
-                   orientation: str = "FP-y/FN-x", records_dir=None, structure="embedded",
+                   orientation: str = "FP-y/FN-x", records_dir=None, structure="benchmark",
                    max_steps: int | None = None) -> dict[str, float]:
     """Per-control-step decision time of a policy (µs): median and p99 over one record."""
     from .harness import make_env
@@ -140,7 +140,7 @@ class BenchReport:
 
 def run_bench(factories: Mapping[str, Callable[[Any], Any]],
               baselines: Mapping[str, Callable[[Any], Any]], records_dir=None,
-              structure: str = "embedded", smoke: bool = False, repeats: int = 3) -> BenchReport:
+              structure: str = "benchmark", smoke: bool = False, repeats: int = 3) -> BenchReport:
     """All speed figures in one report (``smoke``: tiny sizes for CI, no thresholds).
 
     ``factories`` are timed one by one; the full evaluation runs ``baselines`` plus them."""

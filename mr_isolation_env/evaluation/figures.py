@@ -140,7 +140,7 @@ def j_bar_figure(J: Mapping[str, Mapping[str, float]], title: str):
 
 
 def write_case_figures(out_dir: str | os.PathLike, factories: Mapping[str, Callable[[Any], Any]], *,
-                       records_dir=None, structure="embedded", record: str = "El Centro",
+                       records_dir=None, structure="benchmark", record: str = "El Centro",
                        orientation: str = "FP-y/FN-x") -> list[Path]:
     """Write all figures of one record and orientation for the given policies."""
     out_dir = Path(out_dir)

@@ -28,7 +28,7 @@ COLUMNS = ("record", "orientation", "policy", "stand_in", *J_NAMES)
 EXTRA_COLUMNS = ("label",)
 
 
-def make_env(structure: str | os.PathLike = "embedded", records_dir: str | os.PathLike | None = None,
+def make_env(structure: str | os.PathLike = "benchmark", records_dir: str | os.PathLike | None = None,
              suite: str = "benchmark", n_sub: int = N_SUB, **config: Any):
     """An env configured for evaluation (the model and layout the policies are built from)."""
     from ..envs.env import MRBaseIsolationEnv
@@ -50,7 +50,7 @@ def _cases(suite: str, records_dir, records: Sequence[str] | None, orientations:
 
 def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
              orientations: Iterable[str] = ORIENTATIONS, records_dir: str | os.PathLike | None = None,
-             structure: str | os.PathLike = "embedded", intensity: float = 1.0,
+             structure: str | os.PathLike = "benchmark", intensity: float = 1.0,
              records: Sequence[str] | None = None, n_sub: int = N_SUB,
              progress: Callable[[int], None] | None = None) -> pd.DataFrame:
     """J1–J9 of every policy on every (record, orientation) of a suite.

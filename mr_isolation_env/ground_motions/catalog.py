@@ -1,8 +1,8 @@
 """The seven benchmark records: file names, thesis names and metadata (SPEC §5).
 
 The files themselves (two columns, cm/s², dt = 0.005 s, ``%`` comments) are
-distributed with the smart base-isolated benchmark (Narasimhan et al. 2006)
-and are *not* redistributed by this project.
+distributed with the smart base-isolated benchmark (Narasimhan et al. 2006); the
+package ships their values (``mr_isolation_env/data``, Apache-2.0, NOTICE beside them).
 """
 from __future__ import annotations
 

@@ -164,9 +164,34 @@ def read_benchmark_txt(
     step = _dt_argument(BENCHMARK_DT if dt is None else dt, path)
     factor = _units_argument(units, path)
     values, lines, comments = _table(path, ("%",), "", False, 2)
-    values = values * factor
+    return benchmark_record(values, Path(path).name, comments, source=str(path), name=name,
+                            dt=step, units=units, factor=factor, lines=lines, event=event,
+                            station=station, stand_in=stand_in,
+                            processing_differs=processing_differs, footnote=footnote)
+
+
+def read_benchmark_columns(path: PathLike) -> tuple[np.ndarray, list[str]]:
+    """The two columns of a benchmark-format file as written (file units) and its
+    ``%`` comment lines (without the ``%``). Raises :class:`RecordFormatError`."""
+    values, _, comments = _table(path, ("%",), "", False, 2)
+    return values, comments
+
+
+def benchmark_record(values: np.ndarray, filename: str, comments: Sequence[str], *,
+                     source: str, name: str | None = None, dt: float = BENCHMARK_DT,
+                     units: str = "cm/s2", factor: float | None = None,
+                     lines: Sequence[int] | None = None, event: str | None = None,
+                     station: str | None = None, stand_in: bool = False,
+                     processing_differs: bool = False, footnote: str = "") -> GroundMotion:
+    """A :class:`GroundMotion` from a benchmark file's two columns in ``units`` (column 1
+    -> ``fn``, 2 -> ``fp``); ``filename`` (e.g. ``"kobe.txt"``) sets the thesis name,
+    event, station and component names. Used for files and for the shipped copy alike."""
+    path = source
+    factor = _units_argument(units, path) if factor is None else factor
+    values = np.asarray(values, dtype=np.float64) * factor
+    lines = list(range(1, len(values) + 1)) if lines is None else lines
     _check_scaled(values, lines, path)
-    entry = entry_for_file(Path(path).name)
+    entry = entry_for_file(filename)
     metadata: dict[str, Any] = {"format": "benchmark-txt", "units": units,
                                 "header": "\n".join(comments)}
     if entry is not None:
@@ -175,11 +200,11 @@ def read_benchmark_txt(
             metadata["note"] = entry.note
     return _build(
         path, lines[-1],
-        name=name or (entry.name if entry else Path(path).stem),
-        dt=step, fn=values[:, 0], fp=values[:, 1],
+        name=name or (entry.name if entry else Path(filename).stem),
+        dt=dt, fn=values[:, 0], fp=values[:, 1],
         station=station if station is not None else (entry.station if entry else ""),
         event=event if event is not None else (entry.event if entry else ""),
-        source=str(path), stand_in=stand_in, processing_differs=processing_differs,
+        source=str(source), stand_in=stand_in, processing_differs=processing_differs,
         footnote=footnote,
         component_names=entry.component_names if entry else ("column 1", "column 2"),
         metadata=metadata,

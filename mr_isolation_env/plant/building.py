@@ -6,13 +6,17 @@ Superstructure DOF order (as the benchmark's ``STRUC.mat``): floor 1..8, each
 floor ``(x, y, θ)`` at its centre of mass, displacements relative to the base.
 Base DOF: ``(x, y, θ)`` of the base centre of mass relative to the ground.
 
-Two superstructures are available:
+Superstructures, by name (:func:`resolve_superstructure`, SPEC §1.2):
 
-* :func:`reconstructed_superstructure` — the embedded default, rebuilt from the
-  published masses, inertias and fixed-base frequencies (SPEC §1.1–1.2) by one
-  inverse eigenvalue problem per direction (uncoupled x, y, θ shear chains).
-* :func:`load_superstructure` — the benchmark's exact matrices from a MATLAB
-  file in the ``STRUC.mat`` layout (fields ``M, K, C, m, R, dh, H``).
+* ``"benchmark"`` (default), :func:`benchmark_superstructure` — the benchmark's own
+  matrices, shipped in the package (``mr_isolation_env/data``, NOTICE beside them).
+* ``"published"``, :func:`published_superstructure` — a reconstruction from the
+  published masses, inertias and fixed-base frequencies alone (SPEC §1.1–1.2), one
+  inverse eigenvalue problem per direction (uncoupled x, y, θ shear chains). It matches
+  base displacement and base shear of the benchmark within 5 % but not drift (1.7–2.4×)
+  or floor acceleration (0.76–0.98×); see docs/physics.md.
+* a path — :func:`load_superstructure` reads a MATLAB file in the ``STRUC.mat`` layout
+  (fields ``M, K, C, m, R, dh, H``), for users' own variants of the building.
 """
 
 from __future__ import annotations
@@ -233,13 +237,39 @@ def _reconstructed() -> Superstructure:
         base_mass=np.diag([BASE_MASS_T, BASE_MASS_T, BASE_INERTIA_TM2]),
         R=rigid_body_influence(n),
         storey_heights=STOREY_HEIGHTS_M.copy(),
-        source="embedded reconstruction (SPEC §1.2)",
+        source=PUBLISHED_LABEL,
     )
 
 
-def reconstructed_superstructure() -> Superstructure:
-    """The embedded default superstructure (cached; ~1 ms the first time)."""
+#: the structure names :func:`resolve_superstructure` accepts (besides a path)
+STRUCTURE_NAMES = ("benchmark", "published")
+BENCHMARK_LABEL = "the benchmark's matrices (Narasimhan et al. 2006, shipped)"
+PUBLISHED_LABEL = "'published': reconstruction from published constants (SPEC §1.2)"
+#: package data file of the benchmark's structure (the fields of its STRUC.mat)
+SHIPPED_STRUCTURE = "benchmark_structure.npz"
+
+
+def published_superstructure() -> Superstructure:
+    """The ``"published"`` reconstruction (cached; ~1 ms the first time)."""
     return _reconstructed()
+
+
+@lru_cache(maxsize=1)
+def benchmark_superstructure() -> Superstructure:
+    """The benchmark's own superstructure and base (package data, loads in ~1 ms).
+
+    Fields of ``STRUC.mat``: M, K, C (24×24; t, kN/m, kN·s/m), m (3×3 base mass, t and
+    t·m²), R (24×3), dh (8 storey heights, m); H (the bearing geometry) is shipped too.
+    """
+    from importlib import resources
+
+    with resources.as_file(resources.files("mr_isolation_env") / "data" / SHIPPED_STRUCTURE) as path:
+        with np.load(path) as data:
+            f = {k: np.array(data[k], dtype=float) for k in data.files}
+    for a in f.values():
+        a.setflags(write=False)
+    return Superstructure(M=f["M"], K=f["K"], C=f["C"], base_mass=f["m"], R=f["R"],
+                          storey_heights=f["dh"], source=BENCHMARK_LABEL)
 
 
 def load_superstructure(path: str | Path) -> Superstructure:
@@ -285,31 +315,22 @@ def load_superstructure(path: str | Path) -> Superstructure:
     )
 
 
-def resolve_superstructure(structure: "str | Path | Superstructure" = "embedded",
-                           records_dir: str | Path | None = None) -> Superstructure:
-    """``"embedded"`` (reconstruction), ``"exact"`` or a path to a ``STRUC.mat``-layout file.
+def resolve_superstructure(structure: "str | Path | Superstructure" = "benchmark") -> Superstructure:
+    """``"benchmark"`` (the shipped matrices, default), ``"published"`` (the
+    reconstruction) or a path to a ``STRUC.mat``-layout file.
 
-    ``"exact"`` looks for the benchmark's file at ``$MR_ISOLATION_STRUCTURE``, then at
-    ``<records_dir>/../structure/STRUC.mat`` (the benchmark distribution's layout).
+    Raises ``ValueError`` for an unknown name (listing the valid ones),
+    ``FileNotFoundError``/``ValueError`` for a missing or malformed file.
     """
-    import os
-
     if isinstance(structure, Superstructure):
         return structure
-    if str(structure) == "embedded":
-        return reconstructed_superstructure()
-    if str(structure) == "exact":
-        candidates = []
-        if os.environ.get("MR_ISOLATION_STRUCTURE"):
-            candidates.append(Path(os.environ["MR_ISOLATION_STRUCTURE"]))
-        rd = records_dir or os.environ.get("MR_ISOLATION_RECORDS")
-        if rd:
-            candidates.append(Path(rd).resolve().parent / "structure" / "STRUC.mat")
-        for c in candidates:
-            if c.is_file():
-                return load_superstructure(c)
-        raise FileNotFoundError(
-            "structure 'exact' needs the benchmark's STRUC.mat: set MR_ISOLATION_STRUCTURE, "
-            "pass its path, or give a records folder whose ../structure/STRUC.mat exists "
-            f"(looked at: {', '.join(map(str, candidates)) or 'nothing'})")
-    return load_superstructure(structure)
+    name = str(structure)
+    if name == "benchmark":
+        return benchmark_superstructure()
+    if name == "published":
+        return published_superstructure()
+    path = Path(name).expanduser()
+    if name and (path.suffix.lower() == ".mat" or path.is_file()):
+        return load_superstructure(path)
+    raise ValueError(f"unknown structure {name!r}; valid: {', '.join(map(repr, STRUCTURE_NAMES))} "
+                     "or the path of a .mat file in the STRUC.mat layout")

@@ -32,7 +32,7 @@ from .building import (
     Superstructure,
     bearing_geometry_matrix,
     point_kinematics_matrix,
-    reconstructed_superstructure,
+    benchmark_superstructure,
 )
 from .damper import DamperParameters
 
@@ -53,7 +53,7 @@ class BuildingModel:
     ``with_devices=False`` is the uncontrolled building (the J normaliser, SPEC §4).
     """
 
-    superstructure: Superstructure = field(default_factory=reconstructed_superstructure)
+    superstructure: Superstructure = field(default_factory=benchmark_superstructure)
     bearing_stiffness: float = BEARING_STIFFNESS_KN_M
     bearing_damping: float = BEARING_DAMPING_KNS_M
     with_devices: bool = True
