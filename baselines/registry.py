@@ -7,6 +7,7 @@ so the baselines never import the agents.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, Callable
 
 from .clipped_optimal import ClippedOptimal
@@ -20,6 +21,9 @@ _FACTORIES: dict[str, Factory] = {
     "clipped-optimal": ClippedOptimal.from_env,
     "passive-on": PassiveOn.from_env,
     "passive-off": PassiveOff.from_env,
+    # thesis eq. 4.2 read literally: f_d from the base velocity relative to the ground,
+    # ζ = 4000 kN (the setting of the independent implementation; docs/fidelity.md)
+    "hierarchical-relative": partial(Hierarchical.from_env, velocity="relative", zeta=4000.0),
 }
 #: the scripted baselines in table order
 POLICY_NAMES = ("passive-off", "passive-on", "hierarchical", "clipped-optimal")

@@ -256,6 +256,47 @@ def identify(voltages: str = typer.Option("0:1:0.05", "--voltages", help="start:
         typer.echo(text)
 
 
+@app.command()
+def fidelity(policies: str = typer.Option("passive-off,passive-on,hierarchical,clipped-optimal",
+                                          "--policies", help="comma-separated policy names; "
+                                          "'hierarchical-relative' and other variants compare "
+                                          "with their controller's thesis case"),
+             records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT,
+             fmt: Fmt = typer.Option(Fmt.markdown, "--format", help="markdown (= table), csv or json"),
+             out: Optional[Path] = typer.Option(None, "--out", help="write the report here (atomically)")) -> None:
+    """Mean |dJ| and signed mean dJ per criterion against the thesis's Table 5.1 (FP-x/FN-y),
+    and the side-by-side table (docs/fidelity.md)."""
+    import json as _json
+
+    from .evaluation import fidelity as fid
+    from .evaluation.harness import progress_total, write_atomic
+
+    factories = _policy_factories(policies)
+    _check_out(out)
+    _check_records(records)
+    _check_structure(structure)
+    total = progress_total("benchmark", records, None, (fid.TABLE_ORIENTATION,), len(factories))
+    with _progress(total, "simulating") as bar:
+        task = bar.add_task("sim", total=total)
+        try:
+            df, result = fid.run(factories, records_dir=records, structure=structure,
+                                 progress=lambda n: bar.advance(task, n))
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--policies") from None
+    if fmt == Fmt.csv:
+        text = result.delta.to_csv(index=False, float_format="%.6f")
+    elif fmt == Fmt.json:
+        text = _json.dumps({"summary": _json.loads(result.summary.reset_index().to_json(orient="records")),
+                            "pairs": _json.loads(result.pairs.to_json(orient="records")),
+                            "structure": df.attrs.get("structure")}, indent=1)
+    else:
+        text = fid.render_report(df, result)
+    if out is not None:
+        write_atomic(out, text)
+    else:
+        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

@@ -228,11 +228,34 @@ def test_batch_matches_step_by_step_reference(vel, force, stroke, stroke_vel, ze
                                rtol=0, atol=1e-12)
 
 
-def test_default_zeta_is_4000_kN(env):
-    assert DEFAULT_ZETA_KN == 4000.0
-    assert Hierarchical.from_env(env).zeta == 4000.0
+def test_default_zeta_and_velocity_source(env):
+    """Defaults calibrated on Table 5.1 (docs/fidelity.md): ζ = 4750 kN, absolute velocity
+    estimated from the default measurements."""
+    assert DEFAULT_ZETA_KN == 4750.0
+    pol = Hierarchical.from_env(env)
+    assert pol.zeta == 4750.0 and pol.velocity == "estimated" and pol.leak_time == 30.0
+    assert policy_factory("hierarchical-relative")(env).velocity == "relative"
+    assert policy_factory("hierarchical-relative")(env).zeta == 4000.0
     with pytest.raises(ValueError):
         Hierarchical.from_env(env, zeta=0.0)
+
+
+def test_estimated_velocity_starts_from_rest_and_follows_the_base_shear(env):
+    """At rest the estimate is 0 (f_d = 0, no command); a base shear along −x (bearings
+    pulled back by a displacement +x) accelerates the base along −x — in the first step
+    the base alone (the superstructure's springs have not yet stretched), a = F/m_b."""
+    layout = env.observation_layout
+    pol = Hierarchical.from_env(env)
+    pol.reset()
+    obs = np.zeros(layout.size)
+    obs[layout.slices["base_disp"]] = [0.1 / 0.5, 0.0, 0.0]
+    obs[layout.slices["force"]] = np.r_[np.full(8, -0.1), np.zeros(8)]
+    np.testing.assert_array_equal(pol.act(obs), np.zeros(16))
+    v1 = pol.drive_velocity(obs)
+    m_b = env.model.building.superstructure.base_mass[0, 0]  # t
+    a = -(env.model.building.K_b[0, 0] * 0.1 + 800.0) / m_b  # m/s²
+    assert v1[0, 0] == pytest.approx(a * env.model.dt, rel=0.05)
+    assert abs(v1[0, 1]) < 1e-3 * abs(v1[0, 0])
 
 
 # ---------------------------------------------------------------------------
@@ -321,6 +344,77 @@ def test_lqg_design_is_sensible(env, design):
         design_lqg(env.model, d_ref=-1.0)
 
 
+@pytest.mark.parametrize("d_ref, drift_ref, force_ref", [
+    (0.05, 0.002, 1000.0), (0.2, 0.002, 1000.0), (0.2, 0.01, 300.0), (1.0, 0.02, 3000.0),
+    (3.0, 0.002, 100.0), (0.1, 0.0005, 1000.0)])
+def test_lqg_design_never_raises_on_valid_weights(env, d_ref, drift_ref, force_ref):
+    """Issue #14: d_ref = 0.2 m made scipy's QZ reordering fail; every positive weight
+    must give a stabilising design."""
+    d = design_lqg(env.model, d_ref=d_ref, drift_ref=drift_ref, force_ref=force_ref)
+    assert np.all(np.isfinite(d.K)) and np.all(np.isfinite(d.L))
+    assert d.closed_loop_spectral_radius < 1.0 and d.estimator_spectral_radius < 1.0
+
+
+def test_dare_fallback_solves_what_scipy_cannot(env):
+    """The unscaled problem of d_ref = 0.2 m (R = I/F_ref²) breaks scipy's ordqz; the
+    doubling fallback returns the stabilising solution (small residual), and on a
+    well-conditioned problem the doubling equals scipy's solution."""
+    from scipy.linalg import solve_discrete_are
+
+    from baselines.clipped_optimal import _dare_residual, _doubling, _stabilising, solve_dare
+
+    m = env.model
+    Phi, _, Gf = m.building.discretize(m.dt)
+    B = Gf @ m.P.T
+    out = m.outputs
+    Q = out["iso"].T @ out["iso"] / 0.2**2 + out["drift"].T @ out["drift"] / 0.002**2
+    R = np.eye(16) / 1000.0**2
+    try:
+        solve_discrete_are(Phi, B, Q, R)
+        scipy_failed = False
+    except ValueError:
+        scipy_failed = True
+    X = solve_dare(Phi, B, Q, R)
+    assert _dare_residual(Phi, B, Q, R, X) < 1e-6 and _stabilising(Phi, B, R, X)
+    Qw = out["iso"].T @ out["iso"] + 1e-3 * np.eye(54)
+    Xs = solve_discrete_are(Phi, B * 1000.0, Qw, np.eye(16))
+    Xd = _doubling(Phi, B * 1000.0, Qw, np.eye(16))
+    np.testing.assert_allclose(Xd, Xs, rtol=1e-6, atol=1e-8 * np.abs(Xs).max())
+    if not scipy_failed:  # pragma: no cover - depends on the LAPACK build
+        pytest.skip("scipy solved this build's d_ref = 0.2 problem; fallback checked above")
+
+
+def test_lqg_design_rejects_bad_weights(env):
+    for kw, name in (({"d_ref": 0.0}, "d_ref"), ({"drift_ref": -1.0}, "drift_ref"),
+                     ({"force_ref": float("inf")}, "force_ref"), ({"acc_ref": 0.0}, "acc_ref"),
+                     ({"ground_rms": float("nan")}, "ground_rms"), ({"measurement": "gps"}, "measurement"),
+                     ({"noise_rms": (1e-3, 1e-4)}, "noise_rms")):
+        with pytest.raises(ValueError, match=name):
+            design_lqg(env.model, **kw)
+
+
+def test_clipped_optimal_acceleration_feedback_needs_floor_accelerations(env):
+    """[27]'s measurement set (floor absolute accelerations + base displacement) needs the
+    optional field floor_acc; with it the design is stable and the policy runs."""
+    with pytest.raises(ValueError, match="floor_acc"):
+        ClippedOptimal.from_env(env, measurement="acceleration")
+    acc_env = MRBaseIsolationEnv({"observation": ("base_disp", "base_vel", "force", "floor_acc")})
+    pol = ClippedOptimal.from_env(acc_env, measurement="acceleration")
+    assert pol.design.C.shape == (19, 54) and pol.design.estimator_spectral_radius < 1.0
+    obs = np.random.default_rng(2).normal(0, 0.3, (3, acc_env.observation_space.shape[0]))
+    pol.reset(3)
+    v = pol.act(obs.astype(np.float32))
+    assert v.shape == (3, 16) and set(np.unique(v)) <= {0.0, 1.0}
+
+
+def test_clipped_optimal_default_weights(design):
+    """Defaults calibrated on Table 5.1 (docs/fidelity.md): d_ref = 0.15 m, δ_ref = 0.01."""
+    from baselines.clipped_optimal import DEFAULT_D_REF_M, DEFAULT_DRIFT_REF
+
+    assert (DEFAULT_D_REF_M, DEFAULT_DRIFT_REF) == (0.15, 0.01)
+    assert design.measurement == "base" and design.C.shape == (6, 54)
+
+
 # ---------------------------------------------------------------------------
 # policies built from the env; registry
 # ---------------------------------------------------------------------------
@@ -356,7 +450,7 @@ def test_hierarchical_policy_uses_strokes_from_base_motion(env):
     obs[layout.slices["base_disp"]] = [0.1 / 0.5, 0.0, 0.0]
     obs[layout.slices["base_vel"]] = [0.3, 0.0, 0.0]
     obs[layout.slices["force"]] = np.r_[np.full(8, -0.1), np.zeros(8)]
-    v = Hierarchical.from_env(env).act(obs)
+    v = Hierarchical.from_env(env, velocity="relative", zeta=ZETA).act(obs)
     # no rotation: every x-device has d = 0.1, ḋ = 0.3 and r* = 500 kN
     expected = THESIS_INVERSE.command(500.0, 0.1, 0.3)
     np.testing.assert_allclose(v[X], expected, rtol=1e-12)
@@ -401,7 +495,8 @@ def exact_env(records_dir):
 @pytest.mark.parametrize("name, orientation, ref", INDEPENDENT)
 def test_hierarchical_J_match_independent_values(exact_env, bench_ground, name, orientation, ref):
     g = bench_ground(name, orientation)
-    pol = Hierarchical.from_env(exact_env)
+    # the independent implementation's setting: velocity relative to the ground, ζ = 4000 kN
+    pol = Hierarchical.from_env(exact_env, velocity="relative", zeta=ZETA)
     h = simulate(exact_env.building, g, pol.act)
     J = criteria(h, uncontrolled_response(exact_env.building, g))
     got = np.array([J[j] for j in J_NAMES])
