@@ -1,81 +1,229 @@
-"""Train Stable-Baselines3 agents on the native batched env (:class:`agents.vec_env.SB3VecEnv`).
+"""Train Stable-Baselines3 agents on the native batched env, out of sample by default.
 
-``train("ppo", total_timesteps=…, out="runs/ppo")`` writes ``runs/ppo.zip`` (the SB3
-model) and ``runs/ppo.json`` (algorithm, env config, hyperparameters, observation
-layout, steps, wall time), so ``mr-isolation evaluate --policies sb3:runs/ppo.zip``
-compares it with the baselines. Hyperparameters default to ``agents/hyperparams/<algo>.json``.
+``train(AgentSpec(...), timesteps, out="runs/ppo")`` writes the run folder
+
+* ``agent.json`` — the spec (env, observation, action form), algorithm, hyper-parameters
+  (the RL Zoo YAML section used), seed, steps, wall time, throughput, the validation
+  learning curve and the best validation score: everything :mod:`agents.loading` needs;
+* ``best_model.zip`` (+ ``best_vecnormalize.pkl``) — the model with the best validation
+  score, ``model.zip`` (+ ``vecnormalize.pkl``) — the last one;
+* ``checkpoints/`` (every ``checkpoint_freq`` steps) and ``tb/`` (TensorBoard logs, the
+  validation J1–J9 under ``val/``).
+
+Training draws episodes from the spec's suites (default ``out-of-sample-train``: no
+record of the benchmark's stations or events); the validation callback evaluates the
+current deterministic policy on ``val_suite`` (default ``out-of-sample-val``), both
+orientations, every ``eval_freq`` steps and scores it by the spec's objective weights
+(Σ_j w_j · mean J_j, lower is better). The benchmark's seven records are never used.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import pickle
 import time
-from importlib import resources
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ALGOS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3", "a2c": "A2C"}
+import numpy as np
+
+from mr_isolation_env.atomic import write_atomic_with, write_text_atomic
+from mr_isolation_env.criteria.indices import J_NAMES
+
+from .spec import AgentSpec
+from .zoo import algorithm_class, load_hyperparams, split_hyperparams
 
 
-def default_hyperparams(algorithm: str) -> dict[str, Any]:
-    """The shipped hyperparameters for ``algorithm`` (ppo, sac)."""
-    name = f"{algorithm.lower()}.json"
-    path = resources.files("agents") / "hyperparams" / name
-    if not path.is_file():
-        raise FileNotFoundError(f"no shipped hyperparameters for {algorithm!r} (have ppo, sac)")
-    return json.loads(path.read_text())
+@dataclass
+class TrainResult:
+    """What a run produced (also in ``agent.json``): ``env_steps_per_s`` and
+    ``env_time_share`` are of the training proper (validation time excluded)."""
+
+    folder: Path
+    timesteps: int
+    wall_s: float
+    env_steps_per_s: float
+    env_time_share: float
+    best_score: float | None
+    curve: list[dict[str, Any]] = field(default_factory=list)
 
 
-def train(algorithm: str = "ppo", total_timesteps: int = 200_000, *, out: str | Path = "runs/ppo",
-          n_envs: int | None = None, seed: int = 0, config: dict[str, Any] | None = None,
-          hyperparams: dict[str, Any] | None = None, device: str = "auto",
-          verbose: int = 0) -> Path:
-    """Train and save an agent; returns the path of the model zip."""
-    import stable_baselines3 as sb3
-    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
+def objective_weights(spec: AgentSpec) -> np.ndarray:
+    from mr_isolation_env.envs.env import DEFAULT_REWARD_WEIGHTS
 
-    from .vec_env import SB3VecEnv
+    w = spec.reward_weights or DEFAULT_REWARD_WEIGHTS
+    return np.array([float(w.get(j, 0.0)) for j in J_NAMES])
 
-    algo = ALGOS.get(algorithm.lower())
-    if algo is None:
-        raise ValueError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGOS)}")
-    if total_timesteps < 1:
-        raise ValueError(f"total_timesteps must be ≥ 1, got {total_timesteps}")
-    hp = dict(default_hyperparams(algorithm) if hyperparams is None else hyperparams)
-    hp.pop("algorithm", None)
-    n = int(n_envs or hp.pop("n_envs", 8))
-    hp.pop("n_envs", None)
-    policy = hp.pop("policy", "MlpPolicy")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    env = VecCheckNan(VecMonitor(SB3VecEnv(n, config, seed=seed)), raise_exception=True)
-    model = getattr(sb3, algo)(policy, env, seed=seed, device=device, verbose=verbose, **hp)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=total_timesteps)
-    wall = time.perf_counter() - t0
-    zip_path = out.with_suffix(".zip")
-    from mr_isolation_env.atomic import write_atomic_with
 
-    write_atomic_with(zip_path, lambda tmp: _save_zip(model, tmp))
-    venv = env.venv.venv if hasattr(env.venv, "venv") else env
-    meta = {"algorithm": algo, "total_timesteps": int(model.num_timesteps), "n_envs": n,
-            "seed": seed, "hyperparams": hp, "policy": policy, "wall_s": round(wall, 2),
-            "config": _jsonable(venv.venv.config if hasattr(venv, "venv") else config or {}),
-            "observation": list(venv.venv.observation_layout.fields) if hasattr(venv, "venv") else None}
-    from mr_isolation_env.evaluation.harness import write_atomic
+def validation_scores(policy_factory, spec: AgentSpec, suite: str, records=None) -> dict[str, float]:
+    """Mean J1–J9 of a policy over ``suite`` (both orientations) and its score Σ w_j J_j."""
+    from mr_isolation_env.evaluation.harness import evaluate
 
-    write_atomic(out.with_suffix(".json"), json.dumps(meta, indent=1))
-    env.close()
-    return zip_path
+    df = evaluate({"agent": policy_factory}, suite=suite, records=records)
+    means = df[list(J_NAMES)].mean()
+    out = {j: float(means[j]) for j in J_NAMES}
+    out["score"] = float(objective_weights(spec) @ means.to_numpy())
+    return out
 
 
 def _save_zip(model, tmp: str) -> None:
     """SB3 appends ``.zip`` to names without it; save there, then move onto ``tmp``."""
-    import os
-
     model.save(tmp + ".zip")
     os.replace(tmp + ".zip", tmp)
 
 
-def _jsonable(cfg: dict[str, Any]) -> dict[str, Any]:
-    return json.loads(json.dumps(cfg, default=str))
+def _save_bytes(blob: bytes, path: Path) -> None:
+    write_atomic_with(path, lambda tmp: Path(tmp).write_bytes(blob))
+
+
+def _callbacks(spec: AgentSpec, out: Path, eval_freq: int, checkpoint_freq: int, n_envs: int,
+               curve: list, best: dict, timing: dict, verbose: int):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+
+    from .loading import AgentPolicy
+
+    class Validation(BaseCallback):
+        """Validation J every ``eval_freq`` steps; keeps the best model by the J score."""
+
+        def __init__(self) -> None:
+            super().__init__(verbose)
+            self._next = eval_freq
+
+        def _evaluate(self) -> None:
+            norm = self.model.get_vec_normalize_env()
+            blob = pickle.dumps(norm) if norm is not None else None
+            stats = pickle.loads(blob) if blob is not None else None  # a frozen copy
+            if stats is not None:
+                stats.training = False
+
+            def make(env, model=self.model):
+                return AgentPolicy(model, spec, env, stats, name="validation")
+
+            make.env_config = spec.env_config(training=False)
+            t0 = time.perf_counter()
+            scores = validation_scores(make, spec, spec.val_suite, spec.val_records)
+            timing["validation_s"] += time.perf_counter() - t0
+            entry = {"timesteps": int(self.num_timesteps), **scores}
+            curve.append(entry)
+            for j in (*J_NAMES, "score"):
+                self.logger.record(f"val/{j}", scores[j])
+            if best.get("score") is None or scores["score"] < best["score"]:
+                best.update(entry)
+                write_atomic_with(out / "best_model.zip", lambda tmp: _save_zip(self.model, tmp))
+                if blob is not None:
+                    _save_bytes(blob, out / "best_vecnormalize.pkl")
+
+        def _on_step(self) -> bool:
+            if spec.val_suite and self.num_timesteps >= self._next:
+                self._next += eval_freq
+                self._evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            if spec.val_suite and (not curve or curve[-1]["timesteps"] != self.num_timesteps):
+                self._evaluate()
+
+    cbs = [Validation()]
+    if checkpoint_freq > 0:
+        cbs.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
+                                      name_prefix="model", save_vecnormalize=True))
+    return CallbackList(cbs)
+
+
+def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "runs/ppo",
+          seed: int = 0, n_envs: int | None = None, hyperparams: str | Path | dict | None = None,
+          eval_freq: int = 100_000, checkpoint_freq: int = 0, progress_bar: bool = False,
+          tensorboard: bool = True, device: str = "cpu", verbose: int = 0,
+          command: str | None = None) -> TrainResult:
+    """Train and save an agent (see module docstring); returns what the run produced.
+
+    ``timesteps``: agent steps over all lanes (default: the YAML's ``n_timesteps``);
+    ``hyperparams``: a RL Zoo YAML path, a dict (one section), or None (the shipped file
+    of the spec's algorithm).
+    """
+    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
+
+    from .vec_env import SB3VecEnv
+
+    cls = algorithm_class(spec.algorithm)
+    hp = dict(hyperparams) if isinstance(hyperparams, dict) else \
+        load_hyperparams(hyperparams if hyperparams is not None else spec.algorithm)
+    run, kwargs = split_hyperparams(hp)
+    total = int(timesteps if timesteps is not None else float(run.get("n_timesteps", 1e6)))
+    if total < 1:
+        raise ValueError(f"timesteps must be ≥ 1, got {total}")
+    if eval_freq < 1:
+        raise ValueError(f"eval_freq must be ≥ 1 step, got {eval_freq}")
+    n = int(n_envs or run.get("n_envs", 8))
+    if n < 1:
+        raise ValueError(f"n_envs must be ≥ 1, got {n}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = SB3VecEnv(n, spec=spec, seed=seed)
+    timer = _TimedVecEnv(base)
+    env = VecCheckNan(VecMonitor(timer), raise_exception=True)
+    norm_kwargs = run.get("normalize", spec.normalize)
+    if isinstance(norm_kwargs, str):
+        norm_kwargs = eval(norm_kwargs, {"__builtins__": {}}, {"dict": dict})  # noqa: S307
+    use_norm = bool(norm_kwargs) and spec.normalize
+    if use_norm:
+        env = VecNormalize(env, **(norm_kwargs if isinstance(norm_kwargs, dict) else {}),
+                           gamma=float(kwargs.get("gamma", 0.99)))
+    tb = None
+    if tensorboard:
+        try:
+            import tensorboard  # noqa: F401
+
+            tb = str(out / "tb")
+        except ImportError:
+            tb = None
+    model = cls(run.get("policy", "MlpPolicy"), env, seed=seed, device=device, verbose=verbose,
+                tensorboard_log=tb, **kwargs)
+    curve: list[dict[str, Any]] = []
+    best: dict[str, Any] = {}
+    timing = {"validation_s": 0.0}
+    callbacks = _callbacks(spec, out, eval_freq, checkpoint_freq, n, curve, best, timing, verbose)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=total, callback=callbacks, progress_bar=progress_bar,
+                tb_log_name=spec.algorithm)
+    wall = time.perf_counter() - t0
+    write_atomic_with(out / "model.zip", lambda tmp: _save_zip(model, tmp))
+    if use_norm:
+        _save_bytes(pickle.dumps(env), out / "vecnormalize.pkl")
+    env_steps = int(model.num_timesteps) * spec.action_repeat
+    learning = max(wall - timing["validation_s"], 1e-9)  # training proper, validation excluded
+    result = TrainResult(out, int(model.num_timesteps), round(wall, 2),
+                         round(env_steps / learning, 1), round(timer.seconds / learning, 3),
+                         best.get("score"), curve)
+    meta = {"spec": spec.to_dict(), "algorithm": cls.__name__, "hyperparams": hp, "seed": seed,
+            "n_envs": n, "timesteps": result.timesteps, "env_steps": env_steps,
+            "wall_s": result.wall_s, "validation_s": round(timing["validation_s"], 2),
+            "env_steps_per_s": result.env_steps_per_s,
+            "env_time_share": result.env_time_share, "normalize": use_norm,
+            "best": best, "learning_curve": curve, "command": command}
+    write_text_atomic(out / "agent.json", json.dumps(meta, indent=1, default=str))
+    env.close()
+    return result
+
+
+class _TimedVecEnv:
+    """Pass-through VecEnv wrapper that adds up the seconds spent in the env's steps."""
+
+    def __new__(cls, venv):
+        from stable_baselines3.common.vec_env import VecEnvWrapper
+
+        class Timed(VecEnvWrapper):
+            seconds = 0.0
+
+            def reset(self):
+                return self.venv.reset()
+
+            def step_wait(self):
+                t = time.perf_counter()
+                res = self.venv.step_wait()
+                self.seconds += time.perf_counter() - t
+                return res
+
+        return Timed(venv)

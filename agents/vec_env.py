@@ -1,12 +1,16 @@
 """A Stable-Baselines3 ``VecEnv`` over the native batched env (SB3 does not consume
 Gymnasium vector envs).
 
-All lanes step in one call of the compiled kernel. Actions arrive in [−1, 1] (as from
-``gymnasium.wrappers.RescaleAction(env, -1, 1)``, the convention for SB3 agents) and are
-mapped to the normalised commands [0, 1] in one place (:meth:`SB3VecEnv.to_commands`);
-pass ``rescale=False`` to act in [0, 1] directly. Episodes reset in the same step (SB3's
-convention): the last observation goes to ``infos[i]["terminal_observation"]``, with
-``TimeLimit.truncated`` and the episode's ``J`` (J1–J9) beside it.
+All lanes step in one call of the compiled kernel. The agent's observation and action
+go through one :class:`agents.interface.AgentInterface` (observation fields, LQG
+features, frame stack; action form over a scripted controller), the same object the
+loaded policy uses in evaluation. Actions arrive in [−1, 1] (SB3's convention, as from
+``gymnasium.wrappers.RescaleAction(env, -1, 1)``). With ``action_repeat`` = k one agent
+step is k control steps (0.005 s each) and its reward is their sum. Episodes reset in the
+same step (SB3's convention): the last observation goes to
+``infos[i]["terminal_observation"]``, with ``TimeLimit.truncated``, the episode's ``J``
+(J1–J9) and ``record`` beside it. A lane whose episode ends inside a repeat starts its
+next episode with the rest of that repeat (at most k − 1 steps of 0.005 s).
 """
 
 from __future__ import annotations
@@ -20,51 +24,76 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from mr_isolation_env.criteria.indices import J_NAMES
 from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
+from mr_isolation_env.plant.observation import OBS_BOUND
+
+from .interface import AgentInterface
+from .spec import AgentSpec
 
 
 class SB3VecEnv(VecEnv):
-    """``num_envs`` MR base-isolation lanes as an SB3 VecEnv (see module docstring)."""
+    """``num_envs`` MR base-isolation lanes as an SB3 VecEnv (see module docstring).
+
+    ``spec`` defines the agent's interface; ``config`` (an env config) overrides the env
+    the spec implies (or, without a spec, is the env's whole config with the plain
+    ``"voltage"`` action form).
+    """
 
     def __init__(self, num_envs: int = 8, config: dict[str, Any] | None = None,
-                 rescale: bool = True, seed: int | None = None) -> None:
-        self.venv = MRBaseIsolationVectorEnv(num_envs, config, autoreset_mode=AutoresetMode.SAME_STEP)
-        self.rescale = bool(rescale)
-        act = spaces.Box(-1.0, 1.0, (16,), np.float32) if rescale else self.venv.single_action_space
-        super().__init__(num_envs, self.venv.single_observation_space, act)
+                 spec: AgentSpec | None = None, seed: int | None = None) -> None:
+        self.agent_spec = spec or AgentSpec(observation=tuple((config or {}).get(
+            "observation", ("base_disp", "base_vel", "force"))), suites=("fema-farfield",))
+        cfg = self.agent_spec.env_config(training=True) if spec is not None else {}
+        cfg.update(config or {})
+        self.venv = MRBaseIsolationVectorEnv(num_envs, cfg, autoreset_mode=AutoresetMode.SAME_STEP)
+        self.interface = AgentInterface(self.agent_spec, self.venv.model, self.venv.observation_layout)
+        obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.size,), np.float32)
+        super().__init__(num_envs, obs_space, spaces.Box(-1.0, 1.0, (16,), np.float32))
         self._actions = np.zeros((num_envs, 16))
         self._seed = seed
         self.render_mode = None
 
     @property
     def model(self):
-        """The plant's :class:`~mr_isolation_env.model.ControlModel`."""
+        """The plant's :class:`~mr_isolation_env.plant.model.ControlModel`."""
         return self.venv.model
 
     def to_commands(self, actions: np.ndarray) -> np.ndarray:
-        """Agent actions → normalised commands in [0, 1]."""
-        a = np.asarray(actions, dtype=float).reshape(self.num_envs, 16)
-        return 0.5 * (a + 1.0) if self.rescale else a
+        """Agent actions in [−1, 1] → normalised commands in [0, 1] (the action form)."""
+        return self.interface.commands(actions)
 
     def reset(self):
         seed = self._seeds[0] if getattr(self, "_seeds", None) else self._seed
         obs, _ = self.venv.reset(seed=seed)
         self._reset_seeds()
         self._seed = None
-        return obs
+        self.interface.reset(self.num_envs)
+        return self.interface.observe(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = self.to_commands(actions)
+        self._actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 16)
 
     def step_wait(self):
-        obs, rew, term, trunc, info = self.venv.step(self._actions)
-        dones = term | trunc
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(dones):
-            infos[i] = {"terminal_observation": info["final_obs"][i],
-                        "TimeLimit.truncated": bool(trunc[i] and not term[i]),
-                        "J": {j: float(info[j][i]) for j in J_NAMES},
-                        "record": info["record"][i]}
-        return obs, rew.astype(np.float32), dones, infos
+        L = self.num_envs
+        reward = np.zeros(L)
+        dones = np.zeros(L, dtype=bool)
+        infos: list[dict[str, Any]] = [{} for _ in range(L)]
+        for _ in range(self.agent_spec.action_repeat):
+            cmd = self.interface.commands(self._actions)
+            obs, rew, term, trunc, info = self.venv.step(cmd)
+            live = ~dones
+            reward[live] += rew[live]
+            ended = (term | trunc) & live
+            restarted = term | trunc
+            if ended.any():
+                final = self.interface.terminal(info["final_obs"])
+                for i in np.flatnonzero(ended):
+                    infos[i] = {"terminal_observation": final[i],
+                                "TimeLimit.truncated": bool(trunc[i] and not term[i]),
+                                "J": {j: float(info[j][i]) for j in J_NAMES},
+                                "record": info["record"][i]}
+            agent_obs = self.interface.observe(obs, restarted=restarted if restarted.any() else None)
+            dones |= ended
+        return agent_obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
         self.venv.close()

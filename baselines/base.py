@@ -46,6 +46,9 @@ class MeasuredPolicy:
     def reset(self, n_lanes: int = 1) -> None:  # noqa: D102 - stateless by default
         pass
 
+    def reset_lanes(self, lanes: np.ndarray) -> None:
+        """Clear the state of the lanes in the bool mask ``lanes`` (new episodes there)."""
+
     def measurements(self, obs: np.ndarray) -> Measurements:
         f = self.layout.physical(np.atleast_2d(obs))
         ub, vb = f["base_disp"], f["base_vel"]

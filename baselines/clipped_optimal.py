@@ -237,6 +237,11 @@ class ClippedOptimal(MeasuredPolicy):
     def reset(self, n_lanes: int = 1) -> None:
         self._x = np.zeros((n_lanes, 54))
 
+    def reset_lanes(self, lanes: np.ndarray) -> None:
+        """Restart the Kalman estimate (x̂ = 0, the building at rest) in the masked lanes."""
+        if self._x.shape[0] == len(lanes):
+            self._x[lanes] = 0.0
+
     def _y(self, obs: np.ndarray, m) -> np.ndarray:
         if self.design.measurement == "base":
             return np.concatenate([m.base_disp, m.base_vel], axis=1)

@@ -203,24 +203,6 @@ def bench(policy: str = typer.Option("hierarchical", "--policy"),
 
 
 @app.command()
-def train(algorithm: str = typer.Option("ppo", "--algo", help="ppo, sac, td3 or a2c"),
-          timesteps: int = typer.Option(200_000, "--timesteps", min=1),
-          out: Path = typer.Option(Path("runs/ppo"), "--out", help="model path (without .zip)"),
-          n_envs: Optional[int] = typer.Option(None, "--n-envs", min=1),
-          seed: int = typer.Option(0, "--seed"),
-          records: Optional[Path] = RECORDS_OPT, structure: str = STRUCTURE_OPT,
-          suite: str = typer.Option("benchmark", "--suite")) -> None:
-    """Train an SB3 agent on the batched env (needs the [train] extra)."""
-    try:
-        from agents.train import train as run
-    except ImportError as exc:
-        raise typer.BadParameter(f"training needs the [train] extra: {exc}") from None
-    cfg = {"suite": suite, "structure": structure, "records_dir": str(records) if records else None}
-    path = run(algorithm, timesteps, out=out, n_envs=n_envs, seed=seed, config=cfg)
-    typer.echo(f"saved {path}; evaluate with: mr-isolation evaluate --policies sb3:{path}")
-
-
-@app.command()
 def identify(voltages: str = typer.Option("0:1:0.05", "--voltages", help="start:stop:step or a comma list"),
              fmt: Fmt = typer.Option(Fmt.table, "--format"),
              out: Optional[Path] = typer.Option(None, "--out"),
@@ -295,6 +277,11 @@ def fidelity(policies: str = typer.Option("passive-off,passive-on,hierarchical,c
         write_atomic(out, text)
     else:
         sys.stdout.write(text if text.endswith("\n") else text + "\n")
+
+
+from .cli_train import register as _register_training  # noqa: E402
+
+_register_training(app, lambda names: _policy_factories(names))
 
 
 def main() -> None:  # pragma: no cover

@@ -27,13 +27,15 @@ ALLOWED: dict[str, set[str]] = {
     "sim": {"plant", "criteria", "ground_motions", UTIL},
     "envs": {"plant", "criteria", "sim", "ground_motions", UTIL},
     "evaluation": {"plant", "criteria", "sim", "envs", "ground_motions", UTIL},
-    "baselines": {"plant", "envs", UTIL},
-    "agents": {"plant", "criteria", "envs", "evaluation", "ground_motions", "baselines", UTIL},
+    "baselines": {"plant", "envs", "package", UTIL},
+    "agents": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "baselines",
+               "package", UTIL},
     "package": {UTIL},  # mr_isolation_env/__init__.py (its public API is imported lazily)
     "cli": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "identification",
-            "baselines", "agents", UTIL, "cli"},
+            "baselines", "agents", "package", UTIL, "cli"},
 }
-TOP_LEVEL = {"compiled": UTIL, "atomic": UTIL, "policy": UTIL, "cli": "cli", "policy_names": "cli"}
+TOP_LEVEL = {"compiled": UTIL, "atomic": UTIL, "policy": UTIL, "cli": "cli", "cli_train": "cli",
+             "policy_names": "cli"}
 
 
 def _modules() -> dict[str, Path]:

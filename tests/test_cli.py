@@ -46,7 +46,8 @@ def invoke(*args, env=None):
 def bench_csv(records_dir):
     """One full benchmark run on the exact structure, csv to stdout (≈ 30–40 s)."""
     t = time.perf_counter()
-    res = invoke("evaluate", "--records", str(records_dir), "--structure", "benchmark", "--format", "csv")
+    res = invoke("evaluate", "--records", str(records_dir), "--structure", "benchmark", "--format", "csv",
+                 "--policies", ",".join(POLICY_NAMES) + ",hierarchical-relative")
     assert res.exit_code == 0, res.output
     return res, time.perf_counter() - t
 
@@ -55,13 +56,13 @@ def test_evaluate_csv_all_cases(bench_csv):
     res, _ = bench_csv
     assert res.stdout.splitlines()[0] == HEADER
     df = pd.read_csv(io.StringIO(res.stdout))  # stdout holds the csv and nothing else
-    assert len(df) == 14 * 4 == 56
+    assert len(df) == 14 * 5 == 70
     assert list(df.columns) == HEADER.split(",")
     assert list(dict.fromkeys(df["record"])) == list(BENCH_NAMES)
     assert set(df["orientation"]) == set(ORIENTS)
-    assert list(dict.fromkeys(df["policy"])) == list(POLICY_NAMES)
+    assert list(dict.fromkeys(df["policy"])) == list(POLICY_NAMES) + ["hierarchical-relative"]
     cases = set(zip(df["record"], df["orientation"], df["policy"]))
-    assert len(cases) == 56
+    assert len(cases) == 70
     assert not df["stand_in"].any()
     vals = df[J].to_numpy()
     assert np.all(np.isfinite(vals)) and np.all(vals >= 0)
@@ -80,8 +81,8 @@ def test_evaluate_csv_values(bench_csv):
     # independent values (SPEC §9): passive within ±0.02, hierarchical within ±0.03
     for rec, o, pol, ref, tol in (
         ("Rinaldi", "FP-x/FN-y", "passive-on", "0.978 0.990 0.458 1.027 1.150 0.354 0.270 0.953 0.847", 0.02),
-        ("Rinaldi", "FP-x/FN-y", "hierarchical", "0.964 0.952 0.697 0.919 0.929 0.122 0.509 0.737 0.697", 0.03),
-        ("El Centro", "FP-y/FN-x", "hierarchical", "0.678 0.655 0.416 0.878 1.302 0.351 0.231 0.925 0.851", 0.03),
+        ("Rinaldi", "FP-x/FN-y", "hierarchical-relative", "0.964 0.952 0.697 0.919 0.929 0.122 0.509 0.737 0.697", 0.03),
+        ("El Centro", "FP-y/FN-x", "hierarchical-relative", "0.678 0.655 0.416 0.878 1.302 0.351 0.231 0.925 0.851", 0.03),
         ("Newhall", "FP-x/FN-y", "passive-off", "0.954 0.944 0.847 0.968 0.964 0.046 0.764 0.812 0.411", 0.02),
     ):
         np.testing.assert_allclose(_row(df, rec, o, pol), np.array(ref.split(), float), atol=tol,

@@ -23,7 +23,10 @@ HEADER = ["record", "orientation", "policy", "stand_in", *[f"J{i}" for i in rang
 RECS = ["El Centro", "Rinaldi"]
 ORIENTS = ("FP-x/FN-y", "FP-y/FN-x")
 POLICIES = {"hierarchical": Hierarchical.from_env, "passive-on": PassiveOn.from_env,
-            "clipped-optimal": ClippedOptimal.from_env}
+            "clipped-optimal": ClippedOptimal.from_env,
+            # the independent implementation's controller: relative velocity, ζ = 4000 kN
+            "hierarchical-relative": lambda env: Hierarchical.from_env(env, velocity="relative",
+                                                                       zeta=4000.0)}
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +65,7 @@ def test_values_equal_direct_simulation(df, records_dir, policy, cls, record, or
 
 
 def test_hierarchical_rinaldi_matches_independent_values(df):
-    row = df[(df.record == "Rinaldi") & (df.orientation == "FP-x/FN-y") & (df.policy == "hierarchical")]
+    row = df[(df.record == "Rinaldi") & (df.orientation == "FP-x/FN-y") & (df.policy == "hierarchical-relative")]
     ref = np.array("0.964 0.952 0.697 0.919 0.929 0.122 0.509 0.737 0.697".split(), float)
     np.testing.assert_allclose(row[list(J_NAMES)].to_numpy()[0], ref, atol=0.03)
 

@@ -1,10 +1,10 @@
 """``MRBaseIsolation-v0``: the Gymnasium environment (SPEC §7).
 
 The env orchestrates the Gymnasium-free parts: it owns the RNG and the episode,
-picks a record, asks the :class:`~.simulation.Simulator` to step, builds the
-observation with :class:`~.observation.Sensors` and the reward from the criteria's
-integrands (:func:`~.running_criteria.accumulate_lanes`, the same pass that accumulates
-the episode's J1–J9), so reward and reported J cannot drift apart.
+picks a record, asks the :class:`~mr_isolation_env.sim.simulation.Simulator` to step,
+builds the observation with :class:`~mr_isolation_env.plant.observation.Sensors` and the
+reward from the running criteria (:mod:`mr_isolation_env.criteria.running`, the same pass
+that accumulates the episode's J1–J9), so reward and reported J cannot drift apart.
 
 Episode: one record (both horizontal components, one orientation) from t = 0 to its
 end, one step per 0.005 s; truncated at the record's end. Terminated only when the
@@ -14,10 +14,16 @@ far beyond any benchmark case — a guard for scaled records; ``None`` disables 
 Action: Box(0, 1, (16,)) normalised command voltages (×10 V), x-devices 1–8 then
 y-devices 1–8; finite out-of-range values are clipped (the driver saturates).
 
-Reward: r_t = −Σ_j w_j q_j(t) with the nine integrands of :data:`~.criteria.TERM_NAMES`,
-normalised by the uncontrolled response of the same record (simulated once, cached).
-Default weights (:data:`DEFAULT_REWARD_WEIGHTS`): 1/7 on J1–J5, J7, J8 and 0 on J6, J9
-(J6 and J9 describe the devices, not the building).
+Reward (``reward="objective"``, the default): r_t = −(W(t) − W(t−1)) with
+W(t) = Σ_j w_j J_j(t) the weighted J of the episode so far
+(:mod:`mr_isolation_env.criteria.objective`), so the undiscounted return of a full
+episode is exactly −Σ_j w_j J_j, the benchmark's objective. ``reward_shaping`` = λ ≥ 0
+adds the dense per-step terms −λ Σ_j w_j s_j q_j(t) (the nine integrands of
+:data:`~mr_isolation_env.criteria.indices.TERM_NAMES`, each scaled so its episode sum is of
+the order of its J). ``reward="instantaneous"`` is the plain −Σ_j w_j q_j(t) of SPEC §7.
+Everything is normalised by the uncontrolled response of the same record (simulated
+once, cached). Default weights (:data:`DEFAULT_REWARD_WEIGHTS`): 1/7 on J1–J5, J7, J8 and
+0 on J6, J9 (J6 and J9 describe the devices, not the building).
 """
 
 from __future__ import annotations
@@ -33,10 +39,11 @@ from ..sim.arena import Arena
 from ..plant.building import resolve_superstructure
 from ..criteria.indices import J_NAMES, TERM_NAMES
 from ..plant.damper import DEFAULT_ETA, DamperParameters
-from ..ground_motions import ORIENTATIONS, get_record, load_suite
+from ..ground_motions import ORIENTATIONS, get_record, load_suites
 from ..plant.model import N_DEVICES, BuildingModel, ControlModel
 from ..plant.observation import OBS_BOUND, ObservationLayout, Sensors, source_index
 from ..plant.responses import N_OUTPUTS, ResponseHistory
+from ..criteria.objective import running_objective, shaping_weights
 from ..criteria.running import N_ACC, criteria_from_running, normaliser, observe_lanes
 from ..sim.simulation import DT, N_SUB, Simulator, uncontrolled_peaks
 from ..sim.single_lane import BAD_ACTION, BAD_RESPONSE, env_step
@@ -50,7 +57,8 @@ DEFAULT_REWARD_WEIGHTS = {"J1": 1 / 7, "J2": 1 / 7, "J3": 1 / 7, "J4": 1 / 7, "J
 def default_config() -> dict[str, Any]:
     """The env's configuration keys and defaults (override with ``gym.make(..., config=...)``).
 
-    ``suite``: training suite name; ``records``: names to draw from (None = all);
+    ``suite``: the suite episodes are drawn from (a name or a list of names, their
+    records pooled); ``records``: names to draw from (None = all);
     ``records_dir``: folder with the benchmark's files; ``orientations``: tuple drawn from;
     ``intensity``: scale factor, a number or (low, high) drawn uniformly; ``structure``:
     ``"benchmark"`` (the shipped matrices), ``"published"`` (the reconstruction) or a
@@ -58,7 +66,9 @@ def default_config() -> dict[str, Any]:
     (kN·s/m) per bearing; ``eta``: driver lag (1/s); ``n_sub``: sub-steps per 0.005 s;
     ``observation``: field names (see :mod:`mr_isolation_env.plant.observation`); ``sensor_noise``: RMS
     noise-to-signal; ``measurement_delay``: steps; ``reward_weights``: dict J1..J9;
-    ``stroke_limit``: m or None.
+    ``reward``: ``"objective"`` (minus the increment of the weighted running J) or
+    ``"instantaneous"`` (minus the weighted per-step terms); ``reward_shaping``: weight
+    λ ≥ 0 of the dense terms added to the objective reward; ``stroke_limit``: m or None.
     """
     return {
         "suite": "benchmark", "records": None, "records_dir": None,
@@ -66,8 +76,35 @@ def default_config() -> dict[str, Any]:
         "bearing_stiffness": None, "bearing_damping": None, "eta": DEFAULT_ETA,
         "n_sub": N_SUB, "observation": ("base_disp", "base_vel", "force"),
         "sensor_noise": 0.0, "measurement_delay": 0,
-        "reward_weights": dict(DEFAULT_REWARD_WEIGHTS), "stroke_limit": 3.0,
+        "reward_weights": dict(DEFAULT_REWARD_WEIGHTS), "reward": "objective",
+        "reward_shaping": 0.0, "stroke_limit": 3.0,
     }
+
+
+REWARD_FORMS = ("objective", "instantaneous")
+
+
+def reward_kernel_weights(config: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(weights of J1..J9, weights the compiled per-step terms carry, objective?) of a
+    config; raises ``ValueError`` naming the key on bad values."""
+    w = config["reward_weights"]
+    if not isinstance(w, dict):
+        raise ValueError(f"reward_weights must be a dict J1..J9 -> weight, got {w!r}")
+    unknown = set(w) - set(J_NAMES)
+    if unknown:
+        raise ValueError(f"reward_weights: unknown keys {sorted(unknown)}; valid: {list(J_NAMES)}")
+    weights = np.array([float(w.get(j, 0.0)) for j in J_NAMES])
+    if not np.all(np.isfinite(weights)):
+        raise ValueError(f"reward_weights must be finite, got {w}")
+    form = config["reward"]
+    if form not in REWARD_FORMS:
+        raise ValueError(f"reward must be one of {REWARD_FORMS}, got {form!r}")
+    lam = config["reward_shaping"]
+    if not (isinstance(lam, (int, float)) and np.isfinite(lam) and lam >= 0):
+        raise ValueError(f"reward_shaping must be a finite number ≥ 0, got {lam!r}")
+    if form == "instantaneous":
+        return weights, weights, False
+    return weights, shaping_weights(weights, lam), True
 
 
 class MRBaseIsolationEnv(gym.Env):
@@ -108,13 +145,9 @@ class MRBaseIsolationEnv(gym.Env):
         self._inv_scale[:] = 1.0 / self.observation_layout.scale
         ar["scalars"][:] = (DT, OBS_BOUND)
         self._obs32 = np.zeros(n_obs, dtype=np.float32)
-        w = cfg["reward_weights"]
-        unknown = set(w) - set(J_NAMES)
-        if unknown:
-            raise ValueError(f"reward_weights: unknown keys {sorted(unknown)}; valid: {list(J_NAMES)}")
-        self._weights[:] = [float(w.get(j, 0.0)) for j in J_NAMES]
-        if not np.all(np.isfinite(self._weights)):
-            raise ValueError(f"reward_weights must be finite, got {w}")
+        self.objective_weights, self._weights[:], self._objective = reward_kernel_weights(cfg)
+        self._wval = np.zeros(1)
+        self._n_total = np.ones(1)
         limit = cfg["stroke_limit"]
         if limit is not None and not (np.isfinite(limit) and limit > 0):
             raise ValueError(f"stroke_limit must be None or a positive distance (m), got {limit}")
@@ -148,8 +181,8 @@ class MRBaseIsolationEnv(gym.Env):
             raise ValueError(f"unknown config key(s) {sorted(unknown)}; valid: {sorted(self.config)}")
         self.config.update(copy.deepcopy(config))
 
-    def _suite_records(self, suite: str):
-        records = load_suite(suite, self.config["records_dir"])
+    def _suite_records(self, suite: str | list[str]):
+        records = load_suites(suite, self.config["records_dir"])
         names = self.config["records"]
         if names is not None:
             records = [get_record(n, suite, self.config["records_dir"]) for n in names]
@@ -167,7 +200,7 @@ class MRBaseIsolationEnv(gym.Env):
             rec = options["record"]
             record = rec if hasattr(rec, "components") else get_record(rec, suite, self.config["records_dir"])
         else:
-            pool = self._records if suite == self.config["suite"] else load_suite(suite, self.config["records_dir"])
+            pool = self._records if suite == self.config["suite"] else load_suites(suite, self.config["records_dir"])
             record = pool[int(self.np_random.integers(len(pool)))]
         orients = tuple(self.config["orientations"])
         orientation = options.get("orientation") or orients[int(self.np_random.integers(len(orients)))]
@@ -186,6 +219,7 @@ class MRBaseIsolationEnv(gym.Env):
         self._terms[:] = 0.0
         self._reward[:] = 0.0
         n = ground.shape[0]
+        self._n_total[0] = n
         self._y = np.zeros((n, N_OUTPUTS))
         self._volt = np.zeros((n, N_DEVICES))
         self._cmd = np.zeros((n, N_DEVICES))
@@ -195,6 +229,8 @@ class MRBaseIsolationEnv(gym.Env):
         y0 = self.simulator.outputs()
         self._y[0] = y0[0]
         obs = self._observe(y0, 0, _TRUE)
+        running_objective(self._acc, self._norm, self._n_total, self.objective_weights, _TRUE,
+                          self._wval)
         return obs, self._info(np.zeros(len(TERM_NAMES)))
 
     def _observe(self, yb: np.ndarray, k: int, first: np.ndarray) -> np.ndarray:
@@ -241,6 +277,11 @@ class MRBaseIsolationEnv(gym.Env):
             obs = self.sensors.postprocess(self._obs[0].copy(), self.np_random)
         terms = self._terms[0]
         reward = float(self._reward[0])
+        if self._objective:
+            before = self._wval[0]
+            running_objective(self._acc, self._norm, self._n_total, self.objective_weights,
+                              _TRUE, self._wval)
+            reward -= self._wval[0] - before
         limit = self.config["stroke_limit"]
         terminated = bool(limit is not None and terms[2] * self._norm[0, 2] > limit)
         truncated = (k == g.shape[0] - 1) and not terminated
@@ -255,7 +296,8 @@ class MRBaseIsolationEnv(gym.Env):
 
     def _info(self, terms: np.ndarray) -> dict[str, Any]:
         return {"time": self._k * DT, "record": self.record.label, "orientation": self.orientation,
-                "intensity": self.intensity, "terms": dict(zip(TERM_NAMES, terms.tolist()))}
+                "intensity": self.intensity, "terms": dict(zip(TERM_NAMES, terms.tolist())),
+                "objective": float(self._wval[0])}
 
     # -- results -------------------------------------------------------------
     def history(self) -> ResponseHistory:

@@ -25,10 +25,11 @@ from gymnasium.vector.utils import batch_space
 
 from ..criteria.indices import J_NAMES, TERM_NAMES
 from .env import MRBaseIsolationEnv
-from ..ground_motions import get_record, load_suite
+from ..ground_motions import get_record, load_suites
 from ..sim.kernel import clip_commands
 from ..plant.model import N_DEVICES
 from ..plant.observation import OBS_BOUND, source_index
+from ..criteria.objective import running_objective
 from ..criteria.running import N_ACC, criteria_from_running, normaliser, observe_kernel
 from ..sim.simulation import DT, Simulator, uncontrolled_peaks
 
@@ -56,9 +57,10 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         self.observation_space = batch_space(t.observation_space, L)
         self.action_space = batch_space(t.action_space, L)
         self.simulator = Simulator(t.building, L, DT, self.config["n_sub"])
-        self._observe_kernel = observe_kernel(L)
         self.sensors = t.sensors
         self._weights = t._weights
+        self.objective_weights, self._objective = t.objective_weights, t._objective
+        self._wval = np.zeros(L)
         self._records = t._records
         self._orients = tuple(self.config["orientations"])
         self._bank: dict[tuple[str, str], tuple[int, int]] = {}
@@ -105,7 +107,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
             return v[lane] if isinstance(v, per) else v
 
         suite = options.get("suite", self.config["suite"])
-        pool = self._records if suite == self.config["suite"] else load_suite(suite, self.config["records_dir"])
+        pool = self._records if suite == self.config["suite"] else load_suites(suite, self.config["records_dir"])
         chosen = []
         for lane in np.flatnonzero(lanes):
             rec = per_lane("record", lane)
@@ -169,16 +171,27 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         if mask.all():
             self.sensors.reset()
         obs = self._observe(mask, mask, restart=mask)
+        self._update_objective(mask)
         return obs, self._infos(None)
+
+    def _update_objective(self, lanes: np.ndarray) -> np.ndarray:
+        """W(t) of ``lanes`` from their accumulators (:mod:`~mr_isolation_env.criteria.objective`);
+        returns the increment W(t) − W(t−1) of every lane (0 outside ``lanes``)."""
+        before = self._wval.copy()
+        running_objective(self._acc, self._norm, self._len.astype(np.float64), self.objective_weights,
+                          lanes, self._wval)
+        return self._wval - before
 
     def _observe(self, first: np.ndarray, active: np.ndarray, restart: np.ndarray | None = None,
                  post: bool = True) -> np.ndarray:
         """Outputs → running criteria and reward terms → scaled observations (compiled)."""
         y = self.simulator.outputs()
         self._y = y
-        bad = self._observe_kernel(y, self._ag(), self.simulator.u, first, active, self._acc, self._norm,
-                            self._weights, DT, self._terms, self._reward, self._obs_src,
-                            self._inv_scale, OBS_BOUND, self._obs)
+        # serial or parallel as the simulator chose for this step (compiled.ParallelChooser)
+        kernel = observe_kernel(self.num_envs, self.simulator.parallel)
+        bad = kernel(y, self._ag(), self.simulator.u, first, active, self._acc, self._norm,
+                     self._weights, DT, self._terms, self._reward, self._obs_src,
+                     self._inv_scale, OBS_BOUND, self._obs)
         if bad:
             self.simulator.check_finite()
             raise FloatingPointError("non-finite response in lane(s) "
@@ -208,7 +221,10 @@ class MRBaseIsolationVectorEnv(VectorEnv):
         self.simulator.step(cmd, self._ag(0), self._ag(1), stepping)
         self._k[stepping] += 1
         obs = self._observe(restart, self._all, restart=restart)
-        reward = np.where(restart, 0.0, self._reward)
+        reward = self._reward.copy()
+        if self._objective:
+            reward -= self._update_objective(self._all)
+        reward = np.where(restart, 0.0, reward)
         limit = self.config["stroke_limit"]
         peak_iso = self._terms[:, 2] * self._norm[:, 2]  # max_i ‖d_i‖ of this step (m)
         terminated = stepping & (limit is not None) & (peak_iso > (limit or 0))
@@ -223,6 +239,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
                 infos["_final_obs"] = done.copy()
                 self._restart(done, {})
                 fresh = self._observe(done, done, post=False)
+                self._update_objective(done)
                 obs[done] = fresh[done]
                 if self.sensors.delay_steps and self.sensors._buf is not None:
                     self.sensors._buf[:, done] = fresh[done]

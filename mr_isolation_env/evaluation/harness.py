@@ -52,24 +52,79 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
              orientations: Iterable[str] = ORIENTATIONS, records_dir: str | os.PathLike | None = None,
              structure: str | os.PathLike = "benchmark", intensity: float = 1.0,
              records: Sequence[str] | None = None, n_sub: int = N_SUB,
-             progress: Callable[[int], None] | None = None) -> pd.DataFrame:
+             progress: Callable[[int], None] | None = None,
+             config: Mapping[str, Any] | None = None) -> pd.DataFrame:
     """J1–J9 of every policy on every (record, orientation) of a suite.
 
     ``policies``: name -> factory(env) -> policy (``act(obs batch) -> commands``,
-    ``reset(n_lanes)``). Returns a tidy DataFrame with columns :data:`COLUMNS` plus
-    ``label`` (the record's display label with ``*``/``†``); ``df.attrs["footnotes"]``
-    maps labels to their footnotes.
+    ``reset(n_lanes)``). A factory may carry ``env_config`` (a dict of env config keys it
+    needs, e.g. a learned agent's observation fields and sensors); ``config`` applies to
+    every policy's env (e.g. ``{"sensor_noise": 0.02}``). Policies whose configs agree run
+    in one batch, on an env whose observation holds every field any of them asks for
+    (the policies read their own fields out of it); a policy that asks for a value
+    ``config`` sets otherwise raises ``ValueError``. Returns a tidy DataFrame with columns
+    :data:`COLUMNS` plus ``label`` (the record's display label); ``df.attrs["footnotes"]``
+    maps labels to their footnotes, ``df.attrs["structure"]`` names the structure.
     """
-    env = make_env(structure, records_dir, suite, n_sub)
     cases = _cases(suite, records_dir, records, orientations)
     grounds = [np.ascontiguousarray(r.components(o, intensity)) for r, o in cases]
-    unc_peaks = run_peaks_batch(env.building.uncontrolled(), grounds, None, n_sub=n_sub,
-                                progress=progress)
-    names = list(policies)
+    groups: dict[str, tuple[dict[str, Any], list[str]]] = {}
+    for name, factory in policies.items():
+        cfg = _policy_config(name, factory, config or {})
+        key = json.dumps({k: v for k, v in cfg.items() if k != "observation"}, sort_keys=True, default=str)
+        if key not in groups:
+            groups[key] = (cfg, [])
+        g_cfg, names = groups[key]
+        fields = list(g_cfg.get("observation", DEFAULT_FIELDS))
+        fields += [f for f in cfg.get("observation", ()) if f not in fields]
+        g_cfg["observation"] = tuple(fields)
+        names.append(name)
+    if not groups:  # no policy: the table is empty, but the env (and its structure) is checked
+        groups[""] = (dict(config or {}), [])
+    by_name: dict[str, list[dict[str, Any]]] = {}
+    uncontrolled: dict[tuple, list] = {}  # per isolation system (the devices do not enter)
+    for cfg, names in groups.values():
+        env = make_env(structure, records_dir, suite, n_sub, **cfg)
+        key = (cfg.get("bearing_stiffness"), cfg.get("bearing_damping"))
+        if key not in uncontrolled:
+            uncontrolled[key] = run_peaks_batch(env.building.uncontrolled(), grounds, None,
+                                                n_sub=n_sub, progress=progress)
+        for name, rows in _run_group(env, {n: policies[n] for n in names}, cases, grounds,
+                                     uncontrolled[key], n_sub, progress).items():
+            by_name[name] = rows
+    rows = [row for name in policies for row in by_name[name]]
+    df = pd.DataFrame(rows, columns=[*COLUMNS, "label"])
+    df.attrs["footnotes"] = {r.label: r.footnote for r, _ in cases if r.footnote}
+    df.attrs["structure"] = env.building.superstructure.source
+    return df
+
+
+DEFAULT_FIELDS = ("base_disp", "base_vel", "force")
+
+
+def _policy_config(name: str, factory: Factory, config: Mapping[str, Any]) -> dict[str, Any]:
+    """The env config one policy runs under: ``config`` plus what the factory asks for."""
+    cfg = dict(config)
+    for k, v in dict(getattr(factory, "env_config", None) or {}).items():
+        if k == "observation":
+            have = list(cfg.get("observation", DEFAULT_FIELDS))
+            cfg["observation"] = tuple(have + [f for f in v if f not in have])
+        elif k in cfg and cfg[k] != v:
+            raise ValueError(f"policy {name!r} needs env config {k}={v!r}, but the evaluation "
+                             f"sets {k}={cfg[k]!r}")
+        else:
+            cfg[k] = v
+    return cfg
+
+
+def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks, n_sub: int,
+               progress) -> dict[str, list[dict[str, Any]]]:
+    """One batch: every policy of ``factories`` on every case, on ``env``'s plant and sensors."""
+    names = list(factories)
     n = len(grounds)
     acts = []
     for name in names:
-        policy = policies[name](env)
+        policy = factories[name](env)
         if hasattr(policy, "reset"):
             try:
                 policy.reset(n)
@@ -84,16 +139,12 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
 
     peaks = run_peaks_batch(env.building, grounds * len(names), all_policies, sensors=env.sensors,
                             n_sub=n_sub, rng=env.np_random, progress=progress) if names else []
-    rows = []
+    out: dict[str, list[dict[str, Any]]] = {}
     for i, name in enumerate(names):
-        for (rec, o), h, u in zip(cases, peaks[i * n:(i + 1) * n], unc_peaks):
-            J = criteria(h, u)
-            rows.append({"record": rec.name, "orientation": o, "policy": name,
-                         "stand_in": bool(rec.stand_in), **J, "label": rec.label})
-    df = pd.DataFrame(rows, columns=[*COLUMNS, "label"])
-    df.attrs["footnotes"] = {r.label: r.footnote for r, _ in cases if r.footnote}
-    df.attrs["structure"] = env.building.superstructure.source
-    return df
+        out[name] = [{"record": rec.name, "orientation": o, "policy": name,
+                      "stand_in": bool(rec.stand_in), **criteria(h, u), "label": rec.label}
+                     for (rec, o), h, u in zip(cases, peaks[i * n:(i + 1) * n], unc_peaks)]
+    return out
 
 
 def progress_total(suite: str = "benchmark", records_dir=None, records=None,

@@ -39,6 +39,7 @@ from .suites import (
     footnotes,
     get_record,
     load_suite,
+    load_suites,
     suite_names,
 )
 

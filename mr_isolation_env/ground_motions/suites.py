@@ -49,6 +49,7 @@ __all__ = [
     "UnknownSuiteError",
     "suite_names",
     "load_suite",
+    "load_suites",
     "get_record",
     "benchmark_records_dir",
     "footnotes",
@@ -220,7 +221,23 @@ def _keys(record: GroundMotion) -> set[str]:
     return keys
 
 
-def get_record(name: str, suite: str = "benchmark",
+def load_suites(names: str | Iterable[str],
+                records_dir: str | os.PathLike | None = None) -> list[GroundMotion]:
+    """The records of one suite or of several (in order, each record once)."""
+    names = [names] if isinstance(names, str) else list(names)
+    if not names:
+        raise UnknownSuiteError(f"no suite given; valid suites: {', '.join(SUITES)}")
+    out: list[GroundMotion] = []
+    seen: set[tuple[str, str]] = set()
+    for n in names:
+        for r in load_suite(n, records_dir):
+            if (r.name, r.source) not in seen:
+                seen.add((r.name, r.source))
+                out.append(r)
+    return out
+
+
+def get_record(name: str, suite: str | Iterable[str] = "benchmark",
                records_dir: str | os.PathLike | None = None) -> GroundMotion:
     """One record of a suite by name: the thesis name or label
     (case-insensitive, ``*``/``†``, spaces and hyphens ignored: "ji-ji",
@@ -230,7 +247,7 @@ def get_record(name: str, suite: str = "benchmark",
         UnknownRecordError: no such record (message lists the valid names).
         UnknownSuiteError: no such suite.
     """
-    records = load_suite(suite, records_dir)
+    records = load_suite(suite, records_dir) if isinstance(suite, str) else load_suites(suite, records_dir)
     key = normalize_name(name)
     for record in records:
         if key in _keys(record):

@@ -1,0 +1,325 @@
+"""Direct policy search: CMA-ES on the episode J of the structured controller
+(:mod:`agents.structured`), trained out of sample, selected on validation, tested on the
+benchmark.
+
+* **Search space** — the feature weights θ of law (S1) in :mod:`agents.structured`
+  (``features``: a subset of :data:`agents.structured.FEATURES`, the others fixed at
+  ``x0``); start ``x0`` = the hierarchical controller (θ_hier = 1, others 0) unless given.
+* **Objective** (lower is better), on a set of (record, orientation) cases:
+
+      r_k = mean_cases J_k / t_k,  k ∈ {3, 4, 5},  t = (0.55, 0.85, 0.90)
+      f(θ) = max_k r_k + λ · mean_k r_k,  λ = 0.5                            (O1)
+
+  the issue's three targets as a minimax (the largest overshoot counts) plus a smooth
+  mean that keeps the search moving when one target dominates.
+* **Per generation** — ``batch_records`` records drawn from ``train_suite`` (both
+  orientations each, the same draw for every member) and the whole population run as
+  one compiled batch (member-major lanes, :meth:`StructuredPolicy.population`).
+* **Selection** — every ``val_every`` generations, and at the end, the CMA-ES mean is
+  scored by (O1) on every case of ``val_suite``; the best of these checkpoints is the
+  result (``val_score``). The benchmark is never seen by the search; :func:`main` tests
+  the selected parameters on it afterwards and records the means in the JSON.
+
+Command line (see docs/agents.md)::
+
+    python -m agents.search --seeds 0 1 2 --generations 40 --out agents/shipped/cmaes.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from mr_isolation_env.atomic import write_text_atomic
+from mr_isolation_env.criteria.indices import J_NAMES, criteria
+from mr_isolation_env.evaluation.harness import _cases, make_env
+from mr_isolation_env.sim.batch_runner import run_peaks_batch
+
+from .structured import FEATURES, OBSERVATION_FIELDS, StructuredPolicy, default_params, validate_params
+
+#: targets of (O1): mean J3, J4, J5 (issue #13)
+TARGETS: dict[str, float] = {"J3": 0.55, "J4": 0.85, "J5": 0.90}
+#: weight λ of the mean in (O1)
+MEAN_WEIGHT = 0.5
+ORIENTATIONS2 = ("FP-x/FN-y", "FP-y/FN-x")
+POLICY_PATH = "agents.structured:StructuredPolicy"
+#: training records are cut at 60 s (the two longer ones, Imperial Valley / Delta 100 s and
+#: Denali 90 s, keep every uncontrolled peak: measured, docs/agents.md); saves ~40 % of a
+#: generation that draws them. Validation and test use whole records.
+TRAIN_MAX_DURATION_S = 60.0
+
+
+def objective(J: Mapping[str, float] | np.ndarray, targets: Mapping[str, float] = TARGETS,
+              mean_weight: float = MEAN_WEIGHT) -> float:
+    """(O1) of the mean criteria: ``J`` a mapping {"J3": mean, …} or an array (cases, 9)."""
+    if isinstance(J, np.ndarray):
+        J = dict(zip(J_NAMES, np.atleast_2d(J).mean(axis=0)))
+    r = np.array([J[k] / t for k, t in targets.items()])
+    return float(r.max() + mean_weight * r.mean())
+
+
+class CaseSet:
+    """The (record, orientation) cases of a suite with their uncontrolled peaks cached.
+
+    ``records``: names (default: the whole suite); ``intensity``: record scale factor;
+    ``max_duration_s``: records are cut to their first ``max_duration_s`` seconds (s; None:
+    whole records) — the uncontrolled normaliser is computed on the same cut record.
+    :meth:`run` simulates a population on a subset of the cases in one batch.
+    """
+
+    def __init__(self, suite: str, records: Sequence[str] | None = None,
+                 orientations: Sequence[str] = ORIENTATIONS2, intensity: float = 1.0,
+                 max_duration_s: float | None = None) -> None:
+        if max_duration_s is not None and not (max_duration_s > 0):
+            raise ValueError(f"max_duration_s must be positive seconds or None, got {max_duration_s}")
+        self.suite = suite
+        self.env = make_env(suite=suite)
+        self.cases = _cases(suite, None, records, orientations)
+        n_max = None if max_duration_s is None else int(round(max_duration_s / self.env.model.dt)) + 1
+        self.grounds = [np.ascontiguousarray(r.components(o, intensity)[:n_max]) for r, o in self.cases]
+        self.unc = run_peaks_batch(self.env.building.uncontrolled(), self.grounds, None)
+        names = list(dict.fromkeys(r.name for r, _ in self.cases))
+        self.record_names = names
+        self._by_record = {n: [i for i, (r, _) in enumerate(self.cases) if r.name == n] for n in names}
+
+    def __len__(self) -> int:
+        return len(self.cases)
+
+    def indices(self, record_names: Sequence[str]) -> list[int]:
+        """Case indices of the given records (every orientation)."""
+        return [i for n in record_names for i in self._by_record[n]]
+
+    def run(self, thetas: np.ndarray, params: Mapping[str, Any] | None = None,
+            idx: Sequence[int] | None = None) -> np.ndarray:
+        """J1–J9 (M, len(idx), 9) of the M weight vectors ``thetas`` on cases ``idx``."""
+        idx = list(range(len(self.cases))) if idx is None else list(idx)
+        thetas = np.atleast_2d(thetas)
+        M, n = thetas.shape[0], len(idx)
+        policy = StructuredPolicy.population(self.env, thetas, params)
+        policy.reset(M * n)
+        grounds = [self.grounds[i] for i in idx] * M
+        peaks = run_peaks_batch(self.env.building, grounds, policy.act, sensors=self.env.sensors,
+                                rng=self.env.np_random)
+        J = np.empty((M, n, len(J_NAMES)))
+        for m in range(M):
+            for c, i in enumerate(idx):
+                Jd = criteria(peaks[m * n + c], self.unc[i])
+                J[m, c] = [Jd[k] for k in J_NAMES]
+        return J
+
+
+def _means(J: np.ndarray) -> dict[str, float]:
+    return {k: float(v) for k, v in zip(J_NAMES, J.mean(axis=0))}
+
+
+def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_records: int = 8,
+           sigma0: float = 0.25, features: Sequence[str] = FEATURES,
+           x0: Mapping[str, float] | None = None, params: Mapping[str, Any] | None = None,
+           train_suite: str = "out-of-sample-train", val_suite: str = "out-of-sample-val",
+           train_records: Sequence[str] | None = None, val_records: Sequence[str] | None = None,
+           val_every: int = 4, time_limit_s: float | None = None, bound: float = 5.0,
+           train_max_duration_s: float | None = TRAIN_MAX_DURATION_S,
+           out: str | Path | None = None, command: str | None = None,
+           log: Callable[[str], None] | None = print) -> dict[str, Any]:
+    """CMA-ES on (O1) over ``features``; returns (and writes to ``out``) the result JSON.
+
+    ``seed``: CMA-ES and minibatch seed; ``generations``: at most this many generations
+    (``time_limit_s`` stops earlier); ``popsize``: CMA-ES population; ``batch_records``:
+    training records per generation (0 or ≥ the suite: all); ``sigma0``: initial step
+    size (in units of θ); ``x0``: start weights (default θ_hier = 1); ``params``: the
+    fixed settings of the policy (scales, LQG, ζ); ``bound``: |θ| ≤ bound;
+    ``train_max_duration_s``: training records cut to this length (s; validation and test
+    always use whole records).
+    """
+    import cma
+
+    feats = list(features)
+    bad = [f for f in feats if f not in FEATURES]
+    if bad or not feats:
+        raise ValueError(f"features must be a non-empty subset of {FEATURES}, got {feats}")
+    for name, v, lo in (("generations", generations, 1), ("popsize", popsize, 2),
+                        ("val_every", val_every, 1)):
+        if int(v) != v or v < lo:
+            raise ValueError(f"{name} must be an integer ≥ {lo}, got {v!r}")
+    if not (sigma0 > 0 and math.isfinite(sigma0)):
+        raise ValueError(f"sigma0 must be positive, got {sigma0}")
+    base = validate_params(params or {})
+    start = dict(x0) if x0 is not None else {"hier": 1.0}
+    base["weights"] = validate_params({"weights": start})["weights"]
+    full0 = np.array([base["weights"][f] for f in FEATURES])
+    pos = [FEATURES.index(f) for f in feats]
+
+    def full(x: np.ndarray) -> np.ndarray:
+        t = full0.copy()
+        t[pos] = x
+        return t
+
+    t0 = time.perf_counter()
+    say = log or (lambda s: None)
+    train = CaseSet(train_suite, train_records, max_duration_s=train_max_duration_s)
+    val = CaseSet(val_suite, val_records)
+    rng = np.random.default_rng(seed)
+    n_rec = len(train.record_names)
+    k = n_rec if batch_records <= 0 or batch_records >= n_rec else int(batch_records)
+    opts = {"seed": int(seed) + 1, "popsize": int(popsize), "verbose": -9,
+            "bounds": [-bound, bound]}
+    es = cma.CMAEvolutionStrategy(full0[pos].tolist(), sigma0, opts)
+    evaluations, val_evaluations = 0, 0
+    curve: list[list[float]] = []
+    best: dict[str, Any] = {"val_score": math.inf}
+
+    def validate(gen: int) -> None:
+        nonlocal val_evaluations, best
+        theta = full(np.asarray(es.mean))
+        Jv = val.run(theta[None], base)[0]
+        val_evaluations += len(val)
+        s = objective(Jv)
+        curve.append([evaluations, s])
+        say(f"gen {gen:3d}  evals {evaluations:6d}  val {s:.4f}  J3/J4/J5 "
+            + "/".join(f"{Jv[:, j].mean():.3f}" for j in (2, 3, 4))
+            + f"  sigma {es.sigma:.3f}  {time.perf_counter() - t0:.0f} s")
+        if s < best["val_score"]:
+            best = {"val_score": s, "theta": theta, "generation": gen, "val_J": _means(Jv)}
+
+    validate(0)
+    gen = 0
+    for gen in range(1, generations + 1):
+        names = rng.choice(train.record_names, size=k, replace=False)
+        idx = train.indices(list(names))
+        X = es.ask()
+        J = train.run(np.array([full(np.asarray(x)) for x in X]), base, idx)
+        f = [objective(J[m]) for m in range(len(X))]
+        es.tell(X, f)
+        evaluations += len(X) * len(idx)
+        elapsed = time.perf_counter() - t0
+        last = gen == generations or (time_limit_s is not None and elapsed > time_limit_s)
+        if gen % val_every == 0 or last:
+            validate(gen)
+        if last:
+            break
+    wall = time.perf_counter() - t0
+    result_params = dict(base)
+    result_params["weights"] = {f: float(v) for f, v in zip(FEATURES, best["theta"])}
+    result = {
+        "kind": "structured",
+        "policy": POLICY_PATH,
+        "params": result_params,
+        "env_config": {"observation": list(OBSERVATION_FIELDS)},
+        "objective": {"form": "max_k r_k + lambda*mean_k r_k, r_k = mean J_k / target_k",
+                      "targets": TARGETS, "lambda": MEAN_WEIGHT},
+        "provenance": {
+            "command": command or "agents.search.search(...)",
+            "seed": int(seed), "evaluations": int(evaluations),
+            "val_evaluations": int(val_evaluations), "generations": int(gen),
+            "selected_generation": int(best["generation"]), "popsize": int(popsize),
+            "batch_records": int(k), "sigma0": float(sigma0), "features": feats,
+            "x0": {f: float(full0[FEATURES.index(f)]) for f in feats},
+            "wall_s": round(wall, 1), "train_suite": train_suite, "val_suite": val_suite,
+            "train_max_duration_s": train_max_duration_s,
+            "train_records": list(train_records) if train_records else None,
+            "val_records": list(val_records) if val_records else None,
+            "val_score": float(best["val_score"]),
+        },
+        "validation": {k2: round(v, 5) for k2, v in best["val_J"].items()},
+        "learning_curve": [[int(e), round(float(s), 5)] for e, s in curve],
+    }
+    if out is not None:
+        write_result(out, result)
+    return result
+
+
+def write_result(path: str | Path, result: Mapping[str, Any]) -> Path:
+    """Write a result JSON atomically (compact, sorted within params)."""
+    return write_text_atomic(path, json.dumps(result, indent=1) + "\n")
+
+
+def load_result(path: str | Path) -> dict[str, Any]:
+    """Read a result JSON; ``ValueError`` if it is not a structured-policy result."""
+    data = json.loads(Path(path).read_text())
+    if data.get("kind") != "structured" or "params" not in data:
+        raise ValueError(f"{path} is not a structured-policy result (kind 'structured' with params)")
+    validate_params(data["params"])
+    return data
+
+
+def policy_from_result(env, data: Mapping[str, Any]) -> StructuredPolicy:
+    """The policy of a result JSON (already loaded) for ``env``."""
+    return StructuredPolicy.from_env(env, data["params"])
+
+
+def benchmark_means(params: Mapping[str, Any]) -> tuple[dict[str, float], np.ndarray]:
+    """Final test: mean J1–J9 over the 14 benchmark cases and the (14, 9) table."""
+    bench = CaseSet("benchmark")
+    theta = np.array([[validate_params(params)["weights"][f] for f in FEATURES]])
+    J = bench.run(theta, params)[0]
+    return _means(J), J
+
+
+def t_interval(x: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and Student-t interval of ``x`` (over seeds)."""
+    from scipy import stats
+
+    x = np.asarray(x, dtype=float)
+    m = float(x.mean())
+    if len(x) < 2:
+        return m, m, m
+    h = float(stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    return m, m - h, m + h
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the search for several seeds, ship the best by validation, test on the benchmark."""
+    ap = argparse.ArgumentParser(prog="python -m agents.search", description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--generations", type=int, default=40)
+    ap.add_argument("--popsize", type=int, default=10)
+    ap.add_argument("--batch-records", type=int, default=8)
+    ap.add_argument("--sigma0", type=float, default=0.25)
+    ap.add_argument("--features", nargs="+", default=list(FEATURES))
+    ap.add_argument("--val-every", type=int, default=4)
+    ap.add_argument("--time-limit", type=float, default=None, help="seconds per seed")
+    ap.add_argument("--train-suite", default="out-of-sample-train")
+    ap.add_argument("--val-suite", default="out-of-sample-val")
+    ap.add_argument("--runs-dir", default=None, help="folder for every seed's JSON")
+    ap.add_argument("--out", default=None, help="the shipped JSON (best seed by validation)")
+    a = ap.parse_args(argv)
+    command = "python -m agents.search " + " ".join(sys.argv[1:] if argv is None else argv)
+    results = []
+    for s in a.seeds:
+        r = search(seed=s, generations=a.generations, popsize=a.popsize,
+                   batch_records=a.batch_records, sigma0=a.sigma0, features=a.features,
+                   val_every=a.val_every, time_limit_s=a.time_limit, train_suite=a.train_suite,
+                   val_suite=a.val_suite, command=command)
+        # final test only: the benchmark never enters the search or the selection
+        bm, _ = benchmark_means(r["params"])
+        r["benchmark"] = {k: round(v, 5) for k, v in bm.items()}
+        results.append(r)
+        print(f"seed {s}: val {r['provenance']['val_score']:.4f}  benchmark J3/J4/J5 "
+              f"{bm['J3']:.3f}/{bm['J4']:.3f}/{bm['J5']:.3f}  wall {r['provenance']['wall_s']} s",
+              flush=True)
+        if a.runs_dir:
+            Path(a.runs_dir).mkdir(parents=True, exist_ok=True)
+            write_result(Path(a.runs_dir) / f"seed{s}.json", r)
+    best = min(results, key=lambda r: r["provenance"]["val_score"])
+    if len(results) > 1:
+        best["seeds"] = {"seeds": [r["provenance"]["seed"] for r in results],
+                         "val_score": [r["provenance"]["val_score"] for r in results],
+                         "benchmark": {k: [r["benchmark"][k] for r in results] for k in J_NAMES}}
+        for k in J_NAMES:
+            m, lo, hi = t_interval(best["seeds"]["benchmark"][k])
+            print(f"{k}: mean {m:.3f}  95% t-interval [{lo:.3f}, {hi:.3f}]")
+    if a.out:
+        write_result(a.out, best)
+        print(f"shipped seed {best['provenance']['seed']} (best validation) to {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,148 @@
+"""What defines a learned agent: its env, observation, action form and algorithm (one JSON).
+
+An :class:`AgentSpec` is saved beside every trained model (``agent.json``) and is all
+:mod:`agents.loading` needs to rebuild the agent's view of the env, so ``sb3:PATH``
+evaluates exactly as trained. Every field is checked on construction; a bad value raises
+``ValueError`` naming the field and the valid choices.
+
+Observation (``observation``, the env's fields, see
+:mod:`mr_isolation_env.plant.observation`) — the measured signals a real controller has:
+``base_disp``, ``base_vel``, ``force`` (the thesis's, default), plus ``ground_acc``,
+``floor_acc``, ``stroke``, ``stroke_vel``, ``voltage``. ``features``: ``"lqg"`` appends
+the 16 desired device forces of the clipped-optimal LQG regulator, computed from its
+steady-state Kalman estimate of the 54-state model (kN / 1000) — a state estimate on
+the env's own model. ``frame_stack`` = k keeps the last k agent observations (history).
+
+Action forms (``action``), the agent acting in [−1, 1]:
+
+* ``"voltage"``: the 16 commands, v = (a + 1)/2;
+* ``"residual"``: v = clip(v_base + residual_scale·a, 0, 1) around ``base`` (a scripted
+  controller: ``"hierarchical"`` or ``"clipped-optimal"``);
+* ``"scaled"``: v = v_base·(a + 1)/2 — the agent sets each device's voltage bound under
+  the scripted controller's command (for clipped-optimal: its V_max per device).
+
+``action_repeat`` = k holds each action for k control steps (0.005 s each).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+ALGORITHMS = ("ppo", "sac", "td3", "a2c", "recurrent-ppo")
+ACTION_FORMS = ("voltage", "residual", "scaled")
+BASE_POLICIES = ("hierarchical", "clipped-optimal")
+FEATURES = ("lqg",)
+#: the training default: never the benchmark's records (SPEC §5)
+DEFAULT_TRAIN_SUITES = ("out-of-sample-train",)
+DEFAULT_VAL_SUITE = "out-of-sample-val"
+
+
+@dataclass
+class AgentSpec:
+    """A learned agent's definition (see module docstring). Units: s, m, kN."""
+
+    algorithm: str = "ppo"
+    observation: tuple[str, ...] = ("base_disp", "base_vel", "force")
+    features: tuple[str, ...] = ()
+    frame_stack: int = 1
+    action: str = "voltage"
+    base: str | None = None
+    residual_scale: float = 0.5
+    action_repeat: int = 1
+    normalize: bool = True
+    suites: tuple[str, ...] = DEFAULT_TRAIN_SUITES
+    records: tuple[str, ...] | None = None
+    val_suite: str | None = DEFAULT_VAL_SUITE
+    val_records: tuple[str, ...] | None = None
+    intensity: float | tuple[float, float] = 1.0
+    reward: str = "objective"
+    reward_weights: dict[str, float] | None = None
+    reward_shaping: float = 0.0
+    sensor_noise: float = 0.0
+    measurement_delay: int = 0
+    structure: str = "benchmark"
+    env_extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.algorithm = str(self.algorithm).lower()
+        self.observation = tuple(self.observation)
+        self.features = tuple(self.features)
+        self.suites = (self.suites,) if isinstance(self.suites, str) else tuple(self.suites)
+        if self.records is not None:
+            self.records = (self.records,) if isinstance(self.records, str) else tuple(self.records)
+        if self.val_records is not None:
+            self.val_records = (self.val_records,) if isinstance(self.val_records, str) else tuple(self.val_records)
+        if self.val_suite == "benchmark":
+            raise ValueError("val_suite: 'benchmark' holds the test records; validate on records "
+                             "outside it (e.g. 'out-of-sample-val')")
+        if isinstance(self.intensity, list):
+            self.intensity = tuple(self.intensity)
+        _choice("algorithm", self.algorithm, ALGORITHMS)
+        _choice("action", self.action, ACTION_FORMS)
+        for f in self.features:
+            _choice("features", f, FEATURES)
+        if self.action == "voltage":
+            if self.base is not None:
+                raise ValueError("base: only the 'residual' and 'scaled' action forms use a base "
+                                 f"controller (action='voltage', base={self.base!r})")
+        else:
+            if self.base is None:
+                raise ValueError(f"action={self.action!r} needs base: one of {BASE_POLICIES}")
+            _choice("base", self.base, BASE_POLICIES)
+        for name in ("frame_stack", "action_repeat"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"{name} must be a whole number ≥ 1, got {v!r}")
+        if not (self.residual_scale > 0 and self.residual_scale <= 1):
+            raise ValueError(f"residual_scale must be in (0, 1], got {self.residual_scale!r}")
+        if not self.suites:
+            raise ValueError("suites: at least one training suite")
+        if "benchmark" in self.suites:
+            raise ValueError("suites: 'benchmark' holds the test records; train on records outside "
+                             "it (e.g. 'out-of-sample-train', the FEMA sets)")
+        if not (isinstance(self.sensor_noise, (int, float)) and self.sensor_noise >= 0):
+            raise ValueError(f"sensor_noise must be ≥ 0, got {self.sensor_noise!r}")
+        if not (isinstance(self.measurement_delay, int) and self.measurement_delay >= 0):
+            raise ValueError(f"measurement_delay must be a whole number ≥ 0, got {self.measurement_delay!r}")
+
+    # -- the env it implies ------------------------------------------------------
+    def observation_fields(self) -> tuple[str, ...]:
+        """Env observation fields: the agent's, plus what its base controller and features read."""
+        need = list(self.observation)
+        if self.base is not None or self.features:
+            need += [f for f in ("base_disp", "base_vel", "force") if f not in need]
+        return tuple(need)
+
+    def env_config(self, training: bool = True) -> dict[str, Any]:
+        """The env config of training (``training=True``: training suites, intensity) or the
+        part an evaluation must share (observation, sensors, reward definition)."""
+        cfg: dict[str, Any] = {"observation": self.observation_fields(),
+                               "sensor_noise": self.sensor_noise,
+                               "measurement_delay": self.measurement_delay}
+        if training:
+            cfg.update({"suite": list(self.suites), "records": list(self.records) if self.records else None,
+                        "intensity": self.intensity, "reward": self.reward,
+                        "reward_shaping": self.reward_shaping, "structure": self.structure,
+                        **self.env_extra})
+            if self.reward_weights is not None:
+                cfg["reward_weights"] = dict(self.reward_weights)
+        return cfg
+
+    # -- (de)serialisation -------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return json.loads(json.dumps(asdict(self)))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "AgentSpec":
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"agent spec: unknown field(s) {sorted(unknown)}; valid: {sorted(known)}")
+        return cls(**data)
+
+
+def _choice(name: str, value: Any, valid: tuple[str, ...]) -> None:
+    if value not in valid:
+        raise ValueError(f"{name}: {value!r} is not one of {', '.join(valid)}")

@@ -1,0 +1,196 @@
+"""``mr-isolation train`` and ``mr-isolation compare``: thin commands over :mod:`agents`.
+
+Registered on the main app by :func:`register` (so this module never imports
+:mod:`.cli`). Every bad option is a ``typer.BadParameter`` naming it (exit code 2, no
+traceback); the library raises ``ValueError``/``KeyError`` and this layer words them.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import typer
+
+TRAIN_EXTRA = "the \\[train] extra (pip install torch==2.13.0 'mr-isolation-env\\[train]')"
+
+
+def _split(text: Optional[str]) -> tuple[str, ...]:
+    return tuple(s.strip() for s in (text or "").split(",") if s.strip())
+
+
+def _weights(text: Optional[str]) -> dict[str, float] | None:
+    if not text:
+        return None
+    out = {}
+    for item in _split(text):
+        key, sep, val = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[key.strip()] = float(val)
+        except ValueError:
+            raise typer.BadParameter(f"cannot read {item!r}: give J=weight pairs, e.g. 'J3=1,J4=1,J5=1'",
+                                     param_hint="--reward-weights") from None
+    return out
+
+
+def _intensity(text: str) -> float | tuple[float, float]:
+    try:
+        if ":" in text:
+            lo, hi = (float(x) for x in text.split(":"))
+            if not (0 < lo <= hi):
+                raise ValueError
+            return (lo, hi)
+        v = float(text)
+        if not v > 0:
+            raise ValueError
+        return v
+    except ValueError:
+        raise typer.BadParameter(f"cannot read {text!r}: give a factor > 0 or LOW:HIGH",
+                                 param_hint="--intensity") from None
+
+
+def _check_suites(suites: tuple[str, ...], hint: str) -> None:
+    from .ground_motions import load_suites
+
+    try:
+        load_suites(suites)
+    except (KeyError, ValueError, FileNotFoundError) as exc:
+        raise typer.BadParameter(str(exc), param_hint=hint) from None
+
+
+def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
+    """Add ``train`` and ``compare`` to ``app``; ``policy_factories`` resolves names."""
+
+    @app.command()
+    def train(algorithm: str = typer.Option("ppo", "--algo", help="ppo, sac, td3, a2c or recurrent-ppo"),
+              timesteps: Optional[int] = typer.Option(None, "--timesteps", min=1,
+                                                      help="agent steps (default: the YAML's n_timesteps)"),
+              out: Path = typer.Option(Path("runs/ppo"), "--out", help="run folder"),
+              n_envs: Optional[int] = typer.Option(None, "--n-envs", min=1),
+              seed: int = typer.Option(0, "--seed"),
+              suites: str = typer.Option("out-of-sample-train", "--suites",
+                                         help="comma-separated training suites (never 'benchmark')"),
+              record_names: Optional[str] = typer.Option(None, "--record-names",
+                                                         help="train on these records of the suites only, "
+                                                         "separated by ';' (FEMA names hold commas; "
+                                                         "'rsn1063' works too)"),
+              val_suite: str = typer.Option("out-of-sample-val", "--val-suite",
+                                            help="validation suite ('none': no validation)"),
+              observation: str = typer.Option("base_disp,base_vel,force", "--observation",
+                                              help="observation fields (add ground_acc, floor_acc, …)"),
+              features: str = typer.Option("", "--features", help="'lqg': the LQG desired forces"),
+              frame_stack: int = typer.Option(1, "--frame-stack", min=1),
+              action: str = typer.Option("voltage", "--action", help="voltage, residual or scaled"),
+              base: Optional[str] = typer.Option(None, "--base", help="hierarchical or clipped-optimal"),
+              residual_scale: float = typer.Option(0.5, "--residual-scale"),
+              action_repeat: int = typer.Option(1, "--action-repeat", min=1),
+              reward: str = typer.Option("objective", "--reward", help="objective or instantaneous"),
+              reward_weights: Optional[str] = typer.Option(None, "--reward-weights", help="e.g. J3=1,J4=1,J5=1"),
+              reward_shaping: float = typer.Option(0.0, "--reward-shaping", min=0.0),
+              intensity: str = typer.Option("1.0", "--intensity", help="factor or LOW:HIGH drawn per episode"),
+              normalize: bool = typer.Option(True, "--normalize/--no-normalize"),
+              hyperparams: Optional[Path] = typer.Option(None, "--hyperparams", help="RL Zoo YAML file"),
+              eval_freq: int = typer.Option(100_000, "--eval-freq", min=1),
+              checkpoint_freq: int = typer.Option(0, "--checkpoint-freq", min=0),
+              progress: bool = typer.Option(True, "--progress/--no-progress")) -> None:
+        """Train an SB3 agent on the batched env, out of sample (needs the \\[train] extra)."""
+        try:
+            from agents.spec import AgentSpec
+            from agents.train import train as run
+        except ImportError as exc:
+            raise typer.BadParameter(f"training needs {TRAIN_EXTRA}: {exc}", param_hint="--algo") from None
+        suite_list = _split(suites)
+        _check_suites(suite_list, "--suites")
+        val = None if val_suite.lower() == "none" else val_suite
+        if val is not None:
+            _check_suites((val,), "--val-suite")
+        if hyperparams is not None and not hyperparams.is_file():
+            raise typer.BadParameter(f"no such file: {hyperparams}", param_hint="--hyperparams")
+        names = tuple(s.strip() for s in (record_names or "").split(";") if s.strip()) or None
+        try:
+            spec = AgentSpec(algorithm=algorithm, observation=_split(observation), features=_split(features),
+                             frame_stack=frame_stack, action=action, base=base,
+                             residual_scale=residual_scale, action_repeat=action_repeat,
+                             normalize=normalize, suites=suite_list, records=names, val_suite=val,
+                             intensity=_intensity(intensity), reward=reward,
+                             reward_weights=_weights(reward_weights), reward_shaping=reward_shaping)
+            from .envs.env import MRBaseIsolationEnv
+
+            MRBaseIsolationEnv(spec.env_config(training=True))  # every env-side value, checked now
+        except (ValueError, KeyError) as exc:
+            msg = str(exc.args[0]) if exc.args else str(exc)
+            raise typer.BadParameter(msg, param_hint=_hint(msg)) from None
+        command = "mr-isolation train " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else None
+        try:
+            res = run(spec, timesteps, out=out, seed=seed, n_envs=n_envs, hyperparams=hyperparams,
+                      eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, progress_bar=progress,
+                      command=command)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--hyperparams/--algo") from None
+        typer.echo(f"saved {res.folder} ({res.timesteps} steps in {res.wall_s:.0f} s, "
+                   f"{res.env_steps_per_s:,.0f} env steps/s, {100 * res.env_time_share:.0f} % in the env; "
+                   f"best validation score {res.best_score})")
+        typer.echo(f"evaluate with: mr-isolation evaluate --policies sb3:{res.folder},hierarchical,clipped-optimal")
+
+    @app.command()
+    def compare(agents: str = typer.Option(..., "--agents", help="NAME=sb3:RUN1|sb3:RUN2|…, "
+                                           "several agents separated by ';'"),
+                controllers: str = typer.Option("passive-off,passive-on,hierarchical,clipped-optimal",
+                                                "--controllers"),
+                out: Optional[Path] = typer.Option(None, "--out", help="also write the tables (markdown)")) -> None:
+        """An agent's seeds against the scripted controllers on the benchmark: mean J with
+        95 % bootstrap intervals, and paired differences per controller."""
+        from .atomic import write_text_atomic
+        from .evaluation.comparison import paired_comparison, seed_summary, summary_markdown
+        from .evaluation.harness import evaluate
+
+        groups: dict[str, list[str]] = {}
+        factories: dict[str, Any] = dict(policy_factories(controllers))
+        for item in [s for s in agents.split(";") if s.strip()]:
+            name, sep, members = item.partition("=")
+            if not sep or not members.strip():
+                raise typer.BadParameter(f"cannot read {item!r}: give NAME=sb3:RUN1|sb3:RUN2",
+                                         param_hint="--agents")
+            names = [m.strip() for m in members.split("|") if m.strip()]
+            resolved = policy_factories(",".join(names))
+            groups[name.strip()] = [f"{name.strip()}/{k}" for k in resolved]
+            factories.update({f"{name.strip()}/{k}": f for k, f in resolved.items()})
+        df = evaluate(factories)
+        ctrl = list(policy_factories(controllers))
+        summary = seed_summary(df, groups)
+        paired = paired_comparison(df, groups, ctrl)
+        text = ("Mean over the 14 benchmark cases, agents: mean [95 % bootstrap interval over seeds "
+                "and cases]\n\n" + summary_markdown(summary, df, ctrl) +
+                "\nPaired differences agent − controller (mean over cases [95 % interval], "
+                "cases where the agent is lower):\n\n" + _paired_markdown(paired))
+        typer.echo(text)
+        if out is not None:
+            write_text_atomic(out, text)
+
+
+def _paired_markdown(paired) -> str:
+    from .criteria.indices import J_NAMES
+
+    lines = ["| Agent | Controller | " + " | ".join(J_NAMES) + " |", "|---|---|" + "---:|" * 9]
+    for (agent, ctrl), g in paired.groupby(["agent", "controller"], sort=False):
+        g = g.set_index("J")
+        cells = [f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
+                 f"{g.loc[j, 'wins']}/{g.loc[j, 'cases']}" for j in J_NAMES]
+        lines.append(f"| {agent} | {ctrl} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _hint(message: str) -> str:
+    """The CLI option a spec/env error message is about."""
+    for key, opt in (("algorithm", "--algo"), ("action", "--action"), ("base", "--base"),
+                     ("features", "--features"), ("observation", "--observation"),
+                     ("frame_stack", "--frame-stack"), ("residual_scale", "--residual-scale"),
+                     ("reward_weights", "--reward-weights"), ("reward_shaping", "--reward-shaping"),
+                     ("reward", "--reward"), ("suites", "--suites"), ("record", "--record-names"),
+                     ("intensity", "--intensity")):
+        if key in message:
+            return opt
+    return "option"

@@ -1,0 +1,64 @@
+"""The benchmark's objective as it accrues: the weighted J of the episode so far (SPEC §6–7).
+
+W(t) = Σ_j w_j J_j(t), with J_j(t) the criterion evaluated on the samples 0..t from the
+running accumulators of :mod:`.running` and the same uncontrolled normaliser:
+
+* J1–J5: running peak / uncontrolled peak (a peak criterion grows only when its running
+  maximum does);
+* J6 = max‖Σ F‖ / max‖V_0‖ so far (0 while V_0 has been 0);
+* J7, J8 = sqrt(max_i Σ_{s≤t} ‖d_i(s)‖² / N) / RMS d̂ (and floor accelerations), with N
+  the number of samples of the whole record, so J7(T) is exactly J7 and J7(t) only grows;
+* J9 = dissipated / input energy so far (0 while the input energy is 0).
+
+At t = 0 the building is at rest (all J_j(0) = 0), so the objective reward
+r_t = −(W(t) − W(t−1)) sums over an episode to exactly −Σ_j w_j J_j: the return is the
+benchmark's objective (BOPTEST-gym's "negative KPI increment"). The episode's J1–J9 in
+``info["J"]`` come from the same accumulators.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .running import A_ACC, A_ACC_SQ, A_DRIFT, A_E_DEV, A_E_IN, A_FORCE, A_ISO, A_ISO_SQ, A_V0, A_V1
+
+#: reference episode length of the dense shaping terms: 30 s at 0.005 s (samples)
+SHAPING_REFERENCE_SAMPLES = 6000
+
+
+@njit(cache=True)
+def running_objective(acc, norm, n_total, weights, active, out):
+    """W(t) of every active lane: acc (L, N_ACC) accumulators, norm (L, 8) uncontrolled
+    normaliser, n_total (L,) samples of each lane's whole record, weights (9,); writes
+    out (L,)."""
+    for l in range(acc.shape[0]):
+        if not active[l]:
+            continue
+        a = acc[l]
+        nl = norm[l]
+        n = max(n_total[l], 1.0)
+        iso_sq = 0.0
+        acc_sq = 0.0
+        for i in range(8):
+            iso_sq = max(iso_sq, a[A_ISO_SQ + i])
+            acc_sq = max(acc_sq, a[A_ACC_SQ + i])
+        j6 = a[A_FORCE] / a[A_V0] if a[A_V0] > 0.0 else 0.0
+        j9 = a[A_E_DEV] / a[A_E_IN] if a[A_E_IN] > 0.0 else 0.0
+        out[l] = (weights[0] * a[A_V0] / nl[0] + weights[1] * a[A_V1] / nl[1]
+                  + weights[2] * a[A_ISO] / nl[2] + weights[3] * a[A_DRIFT] / nl[3]
+                  + weights[4] * a[A_ACC] / nl[4] + weights[5] * j6
+                  + weights[6] * np.sqrt(iso_sq / n) / nl[5]
+                  + weights[7] * np.sqrt(acc_sq / n) / nl[6] + weights[8] * j9)
+
+
+def shaping_weights(weights: np.ndarray, shaping: float) -> np.ndarray:
+    """Weights of the dense per-step terms q_j(t) (:mod:`.running`) that put each term's
+    episode sum on the scale of its J: q1–q8 are instantaneous ratios of order 1 summed
+    over N samples, so they carry shaping·w_j / 6000 (a 30 s record sums to about
+    shaping·w_j·mean q_j); q9 is already an energy increment (its sum is of the order of
+    J9) and carries shaping·w_9."""
+    w = np.asarray(weights, dtype=float) * float(shaping)
+    out = w / SHAPING_REFERENCE_SAMPLES
+    out[8] = w[8]
+    return out

@@ -1,0 +1,206 @@
+"""The training pipeline: every algorithm trains, saves, reloads and evaluates as trained.
+
+CI smoke sizes (a few thousand steps on one short out-of-sample record); nothing here
+checks that an agent learns — docs/agents.md reports that, with several seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.loading import AgentPolicy, load_run, sb3_factory  # noqa: E402
+from agents.spec import AgentSpec  # noqa: E402
+from agents.train import train  # noqa: E402
+from mr_isolation_env.criteria.indices import J_NAMES  # noqa: E402
+from mr_isolation_env.envs.env import MRBaseIsolationEnv  # noqa: E402
+from mr_isolation_env.evaluation.harness import evaluate  # noqa: E402
+
+SHORT = "Gazli, USSR / Karakyr"  # 16.3 s, FEMA near-field, no benchmark station or event
+TINY = {
+    "ppo": {"n_steps": 128, "batch_size": 128, "n_epochs": 1, "policy_kwargs": "dict(net_arch=[16])"},
+    "a2c": {"n_steps": 8, "policy_kwargs": "dict(net_arch=[16])"},
+    "sac": {"learning_starts": 200, "batch_size": 64, "train_freq": 8, "gradient_steps": 1,
+            "buffer_size": 5000, "policy_kwargs": "dict(net_arch=[16])"},
+    "td3": {"learning_starts": 200, "batch_size": 64, "train_freq": 8, "gradient_steps": 1,
+            "buffer_size": 5000, "noise_type": "normal", "noise_std": 0.1,
+            "policy_kwargs": "dict(net_arch=[16])"},
+    "recurrent-ppo": {"n_steps": 64, "batch_size": 128, "n_epochs": 1,
+                      "policy": "MlpLstmPolicy", "policy_kwargs": "dict(net_arch=[16], lstm_hidden_size=8)"},
+}
+
+
+def _spec(algorithm: str, **kw) -> AgentSpec:
+    return AgentSpec(algorithm=algorithm, suites=("out-of-sample-val",), records=(SHORT,),
+                     val_suite=None, **kw)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algorithm", list(TINY))
+def test_each_algorithm_trains_saves_and_reloads_identically(algorithm, tmp_path):
+    if algorithm == "recurrent-ppo":
+        pytest.importorskip("sb3_contrib")
+    res = train(_spec(algorithm), 1024, out=tmp_path / algorithm, n_envs=4, seed=0,
+                hyperparams=TINY[algorithm], tensorboard=False)
+    assert res.timesteps >= 1024 and (tmp_path / algorithm / "model.zip").is_file()
+    meta = json.loads((tmp_path / algorithm / "agent.json").read_text())
+    assert meta["spec"]["algorithm"] == algorithm and meta["normalize"] is True
+    model, spec, normalizer, _ = load_run(tmp_path / algorithm / "model.zip")
+    assert normalizer is not None and not normalizer.training
+    env = MRBaseIsolationEnv({"records": ["Kobe"]})
+    p1 = AgentPolicy(model, spec, env, normalizer)
+    p2 = sb3_factory(tmp_path / algorithm / "model.zip")(env)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(0, 0.3, (5, 22)).astype(np.float32)
+    p1.reset(5)
+    p2.reset(5)
+    a1, a2 = p1.act(obs), p2.act(obs)
+    np.testing.assert_array_equal(a1, a2)
+    assert a1.shape == (5, 16) and np.all((a1 >= 0) & (a1 <= 1))
+    # the normalisation is applied: the same model without it acts differently
+    raw = AgentPolicy(model, spec, env, None)
+    raw.reset(5)
+    assert not np.array_equal(raw.act(obs), a1)
+
+
+def test_validation_keeps_the_best_model_by_J(tmp_path):
+    spec = AgentSpec(algorithm="ppo", suites=("out-of-sample-val",), records=(SHORT,),
+                     val_suite="out-of-sample-val", val_records=(SHORT,))
+    res = train(spec, 512, out=tmp_path / "run", n_envs=2, seed=1, eval_freq=256,
+                hyperparams=TINY["ppo"] | {"n_steps": 128}, tensorboard=True)
+    meta = json.loads((tmp_path / "run" / "agent.json").read_text())
+    scores = [c["score"] for c in meta["learning_curve"]]
+    assert len(scores) >= 2 and meta["best"]["score"] == min(scores) == res.best_score
+    assert (tmp_path / "run" / "best_model.zip").is_file()
+    assert (tmp_path / "run" / "best_vecnormalize.pkl").is_file()
+    assert any((tmp_path / "run" / "tb").rglob("events.out.tfevents*"))
+    assert 0 < meta["env_time_share"] <= 1 and meta["env_steps_per_s"] > 0
+    # sb3:RUN loads the best model, and its J on the validation record is the recorded one
+    df = evaluate({"a": sb3_factory(tmp_path / "run")}, suite="out-of-sample-val", records=[SHORT])
+    J = df[list(J_NAMES)].mean()
+    best = meta["best"]
+    np.testing.assert_allclose([J[j] for j in J_NAMES], [best[j] for j in J_NAMES], rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def structured_run(tmp_path_factory):
+    """A PPO agent with a non-default observation, LQG features, frame stack, residual action
+    over clipped-optimal and action repeat."""
+    out = tmp_path_factory.mktemp("agents") / "residual"
+    spec = _spec("ppo", observation=("base_disp", "base_vel", "force", "ground_acc"),
+                 features=("lqg",), frame_stack=2, action="residual", base="clipped-optimal",
+                 action_repeat=2)
+    train(spec, 1024, out=out, n_envs=4, seed=0, hyperparams=TINY["ppo"], tensorboard=False)
+    return out
+
+
+def test_nondefault_agent_evaluates_the_same_through_the_cli(structured_run):
+    from typer.testing import CliRunner
+
+    from mr_isolation_env.cli import app
+
+    lib = evaluate({"agent": sb3_factory(structured_run), "hierarchical":
+                    __import__("baselines").Hierarchical.from_env}, records=["Erzinkan"])
+    res = CliRunner().invoke(app, ["evaluate", "--policies", f"sb3:{structured_run},hierarchical",
+                                   "--records-names" if False else "--format", "csv"])
+    assert res.exit_code == 0, res.output
+    import io
+
+    import pandas as pd
+
+    cli = pd.read_csv(io.StringIO(res.stdout))
+    cli = cli[(cli.record == "Erzinkan") & (cli.policy == f"sb3:{structured_run}")]
+    got = lib[lib.policy == "agent"]
+    np.testing.assert_allclose(cli[list(J_NAMES)].to_numpy(), got[list(J_NAMES)].to_numpy(), atol=5e-7)
+
+
+def test_loaded_agent_mismatches_are_clear_errors(structured_run, tmp_path):
+    f = sb3_factory(structured_run)
+    assert set(f.env_config["observation"]) >= {"ground_acc", "base_disp"}
+    with pytest.raises(ValueError, match="ground_acc"):
+        f(MRBaseIsolationEnv())  # the default observation lacks the agent's field
+    with pytest.raises(ValueError, match="sensor_noise"):
+        f(MRBaseIsolationEnv({"observation": f.env_config["observation"], "sensor_noise": 0.05}))
+    with pytest.raises(ValueError, match="agent.json"):
+        (tmp_path / "bare").mkdir()
+        (tmp_path / "bare" / "model.zip").write_bytes((structured_run / "model.zip").read_bytes())
+        sb3_factory(tmp_path / "bare")
+    with pytest.raises(ValueError, match="no trained agent"):
+        sb3_factory(tmp_path / "nothing.zip")
+    # a model whose spec was edited to another observation is refused, not evaluated wrongly
+    meta = json.loads((structured_run / "agent.json").read_text())
+    meta["spec"]["frame_stack"] = 3
+    (tmp_path / "edited").mkdir()
+    for name in ("model.zip", "vecnormalize.pkl"):
+        (tmp_path / "edited" / name).write_bytes((structured_run / name).read_bytes())
+    (tmp_path / "edited" / "agent.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="shape"):
+        sb3_factory(tmp_path / "edited")(MRBaseIsolationEnv({"observation": f.env_config["observation"]}))
+
+
+@pytest.mark.parametrize("kw, word", [({"algorithm": "dqn"}, "algorithm"), ({"action": "torque"}, "action"),
+                                      ({"action": "residual"}, "base"), ({"suites": ("benchmark",)}, "benchmark"),
+                                      ({"val_suite": "benchmark"}, "val_suite"), ({"frame_stack": 0}, "frame_stack"),
+                                      ({"features": ("kalman",)}, "features")])
+def test_bad_spec_is_a_clear_error(kw, word):
+    with pytest.raises(ValueError, match=word):
+        AgentSpec(**kw)
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--algo", "dqn"], "dqn"), (["--suites", "nope"], "nope"), (["--suites", "benchmark"], "benchmark"),
+    (["--action", "residual"], "base"), (["--observation", "base_disp,wind"], "wind"),
+    (["--reward-weights", "J3:1"], "J=weight"), (["--reward-weights", "J12=1"], "J12"),
+    (["--intensity", "2:1"], "LOW:HIGH"), (["--hyperparams", "missing.yml"], "missing.yml"),
+    (["--val-suite", "nope"], "nope")])
+def test_train_cli_bad_options_are_clear_errors(args, word, tmp_path):
+    from typer.testing import CliRunner
+
+    from mr_isolation_env.cli import app
+
+    res = CliRunner().invoke(app, ["train", "--timesteps", "10", "--out", str(tmp_path / "r"), *args])
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit), res.output
+    assert word in " ".join(res.output.split()).replace("│", "")
+
+
+def test_train_cli_runs_and_help_names_the_extra(tmp_path):
+    from typer.testing import CliRunner
+
+    from mr_isolation_env.cli import app
+
+    help_text = CliRunner().invoke(app, ["train", "--help"]).output
+    assert "[train]" in help_text
+    res = CliRunner().invoke(app, ["train", "--timesteps", "256", "--n-envs", "2", "--no-progress",
+                                   "--suites", "out-of-sample-val", "--record-names", SHORT,
+                                   "--val-suite", "none", "--out", str(tmp_path / "r"),
+                                   "--hyperparams", str(_yaml(tmp_path))])
+    assert res.exit_code == 0, res.output
+    assert "env steps/s" in res.output and (tmp_path / "r" / "model.zip").is_file()
+
+
+def _yaml(tmp_path):
+    path = tmp_path / "ppo.yml"
+    path.write_text("MRBaseIsolation-v0:\n  n_steps: 128\n  batch_size: 128\n  n_epochs: 1\n"
+                    "  policy_kwargs: 'dict(net_arch=[16])'\n")
+    return path
+
+
+@pytest.mark.slow
+def test_rl_zoo3_trains_the_registered_env(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    from importlib import resources
+
+    conf = resources.files("agents") / "hyperparams" / "ppo.yml"
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MRBaseIsolation-v0",
+           "--gym-packages", "mr_isolation_env", "-conf", str(conf), "-n", "512", "--eval-freq", "-1",
+           "-f", str(tmp_path), "--seed", "0", "--hyperparams", "n_envs:2", "n_steps:128",
+           "batch_size:128", "n_epochs:1"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert list(tmp_path.rglob("MRBaseIsolation-v0.zip")) and list(tmp_path.rglob("vecnormalize.pkl"))
