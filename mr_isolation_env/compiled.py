@@ -1,12 +1,57 @@
-"""Helpers for the numba-compiled kernels (serial and parallel builds of one source)."""
+"""Helpers for the numba-compiled kernels: serial and parallel builds of one source, and
+when the parallel one is used.
+
+**Thread count.** The parallel builds run on :func:`threads` threads:
+
+* ``MR_ISOLATION_THREADS`` (environment, read on first use) — a whole number ≥ 1, or
+  ``auto`` (the default);
+* ``auto``: 1 in a subprocess worker (``multiprocessing.parent_process()`` is set, e.g.
+  SB3's ``SubprocVecEnv``, a ``multiprocessing.Pool``), so N workers do not start N thread
+  pools on the same cores; otherwise the cores this process may run on
+  (``os.sched_getaffinity``), at most ``NUMBA_NUM_THREADS``;
+* :func:`set_threads` overrides both from Python.
+
+With one thread the parallel builds are never called (no thread pool is started).
+
+**Serial or parallel, per call.** A loop that steps L lanes (the simulator, the vector env,
+the evaluation's batch) asks its :class:`ParallelChooser` at every control step. The
+rule:
+
+1. serial if fewer than :data:`PARALLEL_MIN_LANES` lanes are active, or one thread;
+2. otherwise the mode whose measured wall time per loop iteration is lower: the chooser
+   times every iteration of the caller's loop (kernels, Python and policy included) in
+   blocks of :data:`ParallelChooser.BLOCK` iterations, compares the other mode in a
+   probe block bracketed by two blocks of the current one, and keeps the parallel mode
+   only if it is at least 10 % faster. Probes repeat with a doubling interval (256 to
+   8192 iterations) while the decision holds, and at once when the current mode slows by
+   half (a competing process started). A probe that is already slower than 1.5× the
+   current mode is cut short, so probing under contention costs a few percent at most.
+
+Per-step parallel regions (one fork/join per control step and kernel) are cheap on idle
+cores but stall when a core is taken: every region waits for the thread the scheduler
+parked behind the other process. The choice above falls back to the serial builds then,
+and picks the parallel ones wherever they still win (large lane counts). Lanes are
+independent, so results are bit for bit the same in either mode and for any thread count.
+
+The threading layer is numba's default (OpenMP where installed, else workqueue); the
+choice above is what keeps it from losing to the serial path under contention.
+"""
 
 from __future__ import annotations
 
+import os
+import time
 import types
+import warnings
 from collections.abc import Callable
 
 #: lanes from which the parallel builds are used
 PARALLEL_MIN_LANES = 8
+#: the environment variable that sets the thread count of the parallel builds
+THREADS_ENV = "MR_ISOLATION_THREADS"
+
+_threads: int | None = None      # resolved thread count (None: not yet read)
+_adaptive: bool = True           # False: always parallel when allowed (the pre-#11 rule)
 
 
 def renamed(f: Callable, name: str) -> Callable:
@@ -16,8 +61,233 @@ def renamed(f: Callable, name: str) -> Callable:
     g.__doc__ = f.__doc__
     return g
 
+
 #: LLVM fast-math flags of the output kernels' dot products: reassociation and FMA
 #: contraction let them vectorise (results change at the rounding level only). No
 #: 'nnan'/'ninf': the kernels test for non-finite values. Only for functions that call
 #: no other compiled function: numba would compile the callees with these flags too.
 FASTMATH = {"reassoc", "contract"}
+
+
+def in_subprocess_worker() -> bool:
+    """True in a child started by :mod:`multiprocessing` (any start method)."""
+    import multiprocessing
+
+    return multiprocessing.parent_process() is not None
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _numba_max_threads() -> int:
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def parse_threads(value: str | None) -> int | None:
+    """The thread count ``MR_ISOLATION_THREADS`` asks for (None for unset/``auto``).
+
+    Raises ``ValueError`` on anything but a whole number ≥ 1 or ``auto``."""
+    if value is None or value.strip().lower() in ("", "auto"):
+        return None
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"{THREADS_ENV} must be a whole number ≥ 1 or 'auto', got {value!r}")
+    return n
+
+
+def default_threads() -> int:
+    """The thread count the ``auto`` rule gives here (see the module docstring)."""
+    if in_subprocess_worker():
+        return 1
+    return max(1, min(available_cores(), _numba_max_threads()))
+
+
+def _clip(n: int, source: str) -> int:
+    top = _numba_max_threads()
+    if n > top:
+        warnings.warn(f"{source} asks for {n} threads; numba allows {top} (NUMBA_NUM_THREADS): "
+                      f"using {top}", RuntimeWarning, stacklevel=3)
+        return top
+    return n
+
+
+def threads() -> int:
+    """Threads of the parallel builds (1: they are not used). Resolved once, on first use."""
+    global _threads
+    if _threads is None:
+        n = parse_threads(os.environ.get(THREADS_ENV))
+        _threads = default_threads() if n is None else _clip(n, THREADS_ENV)
+    return _threads
+
+
+def set_threads(n: int | None = None, *, adaptive: bool = True) -> None:
+    """Set the thread count of the parallel builds (``None``: back to ``MR_ISOLATION_THREADS``
+    / the ``auto`` rule). ``adaptive=False`` always takes the parallel builds where lanes
+    allow (the fixed rule before issue #11; for benchmarks). Applies to every chooser from
+    its next step."""
+    global _threads, _adaptive
+    if n is not None and (int(n) != n or n < 1):
+        raise ValueError(f"threads must be a whole number ≥ 1, got {n}")
+    _threads = None if n is None else _clip(int(n), "set_threads")
+    _adaptive = bool(adaptive)
+
+
+def is_adaptive() -> bool:
+    """Whether new choosers time serial against parallel (see :func:`set_threads`)."""
+    return _adaptive
+
+
+def use_threads(n: int) -> None:
+    """Make the calling thread's parallel regions run on ``n`` threads (numba's count is
+    per calling thread)."""
+    import numba
+
+    if numba.get_num_threads() != n:
+        numba.set_num_threads(n)
+
+
+class ParallelChooser:
+    """Per-iteration choice between the serial and the parallel builds for one loop.
+
+    Call :meth:`tick` once per iteration of the loop (at the same point every time) with
+    the number of active lanes; it returns whether this iteration runs parallel and
+    keeps it in :attr:`parallel`. ``forced``: True/False to bypass the timing (tests,
+    benchmarks). The rule is in the module docstring.
+    """
+
+    #: iterations per timed block (the first of each block is dropped: it straddles a switch)
+    BLOCK = 16
+    #: iterations between probes: first, and the cap of the doubling
+    FIRST_INTERVAL = 256
+    MAX_INTERVAL = 8192
+    #: the parallel mode is kept only when its time is below GAIN × the serial time
+    GAIN = 0.9
+    #: a current-mode block slower than SLOWDOWN × its reference probes at once
+    SLOWDOWN = 1.5
+    #: a probe is cut short once it has cost ABORT × a block of the current mode
+    ABORT = 1.5
+    #: iterations longer than this many times the current mode's time (and than 50 ms)
+    #: are not the loop's own (a training update, a pause) and are not counted
+    OUTLIER = 50.0
+
+    def __init__(self, n_lanes: int, forced: bool | None = None) -> None:
+        self.n_lanes = int(n_lanes)
+        self.forced = forced
+        #: mode of the current iteration
+        self.parallel = False
+        #: (iteration, mode chosen) after each decision, for diagnostics
+        self.decisions: list[tuple[int, bool]] = []
+        self._current = False         # the mode the loop runs outside probes
+        self._phase = "before"        # before → probe → after → run → before …
+        self._last: float | None = None
+        self._buf: list[float] = []
+        self._sum = 0.0
+        self._ref = float("nan")      # per-iteration time of the current mode
+        self._before = float("nan")
+        self._probe = float("nan")
+        self._countdown = 0
+        self._interval = self.FIRST_INTERVAL
+        self._iterations = 0
+
+    @property
+    def threads(self) -> int:
+        """Threads of the parallel mode (the current :func:`threads`)."""
+        return _threads if _threads is not None else threads()
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether the mode is timed and chosen (else parallel wherever allowed)."""
+        return self.forced is None and _adaptive
+
+    @property
+    def allowed(self) -> bool:
+        """Whether the parallel builds may be used at all (threads > 1, enough lanes)."""
+        return self.threads > 1 and self.n_lanes >= PARALLEL_MIN_LANES and self.forced is not False
+
+    def tick(self, n_active: int | None = None) -> bool:
+        """Account the iteration that just ended and choose the mode of the next one."""
+        self._iterations += 1
+        n = self.n_lanes if n_active is None else n_active
+        if not self.allowed or n < PARALLEL_MIN_LANES:
+            self._last = None  # gated iterations are not timed
+            self.parallel = False
+            return False
+        if not self.adaptive:
+            return self._set(True)
+        now = time.perf_counter()
+        if self._last is not None:
+            self._record(now - self._last)
+        self._last = now
+        if len(self._buf) >= self.BLOCK or self._aborted():
+            self._end_block()
+        mode = (not self._current) if self._phase == "probe" else self._current
+        return self._set(mode)
+
+    # -- internals ------------------------------------------------------------
+    def _set(self, mode: bool) -> bool:
+        if mode and not self.parallel:
+            use_threads(self.threads)
+        self.parallel = mode
+        return mode
+
+    def _record(self, dt: float) -> None:
+        if not self._buf:          # first of a block: straddles a switch or a gap
+            self._buf.append(-1.0)
+            return
+        ref = self._ref if self._phase != "probe" else self._before
+        if dt > 0.05 and ref == ref and dt > self.OUTLIER * ref:
+            return
+        self._buf.append(dt)
+        self._sum += dt
+
+    def _aborted(self) -> bool:
+        return (self._phase == "probe" and self._before == self._before
+                and self._sum > self.ABORT * self.BLOCK * self._before)
+
+    def _end_block(self) -> None:
+        counted = len(self._buf) - 1
+        mean = self._sum / counted if counted > 0 else float("inf")
+        if self._aborted():
+            mean = float("inf")
+        self._buf.clear()
+        self._sum = 0.0
+        if self._phase == "before":
+            self._before = mean
+            self._phase = "probe"
+        elif self._phase == "probe":
+            self._probe = mean
+            self._phase = "after"
+        elif self._phase == "after":
+            cur = 0.5 * (self._before + mean)
+            t_par, t_ser = (self._probe, cur) if not self._current else (cur, self._probe)
+            new = bool(t_par < self.GAIN * t_ser)
+            if new != self._current:
+                self._interval = self.FIRST_INTERVAL
+                self._ref = self._probe
+            else:
+                self._interval = min(2 * self._interval, self.MAX_INTERVAL)
+                self._ref = cur
+            self._current = new
+            self.decisions.append((self._iterations, new))
+            self._phase = "run"
+            self._countdown = self._interval
+        else:  # run
+            self._countdown -= self.BLOCK
+            if mean > self.SLOWDOWN * self._ref:
+                self._interval = self.FIRST_INTERVAL
+                self._countdown = 0
+            else:
+                self._ref = 0.8 * self._ref + 0.2 * mean
+            if self._countdown <= 0:
+                self._before = mean
+                self._phase = "probe"

@@ -183,7 +183,11 @@ observe_lanes_parallel = njit(cache=True, parallel=True)(
     renamed(_observe_lanes, "_observe_lanes_parallel"))
 
 
-def observe_kernel(n_lanes: int):
-    """The build of :func:`observe_lanes` suited to ``n_lanes`` (parallel from
+def observe_kernel(n_lanes: int, parallel: bool | None = None):
+    """The build of :func:`observe_lanes` to call: the parallel one if ``parallel`` (the
+    simulator's choice for the current step, :attr:`.sim.simulation.Simulator.parallel`);
+    with ``parallel=None``, the fixed rule (parallel from
     :data:`.compiled.PARALLEL_MIN_LANES` lanes)."""
-    return observe_lanes_parallel if n_lanes >= PARALLEL_MIN_LANES else observe_lanes
+    if parallel is None:
+        parallel = n_lanes >= PARALLEL_MIN_LANES
+    return observe_lanes_parallel if parallel else observe_lanes

@@ -16,7 +16,7 @@ from ..criteria.indices import ResponsePeaks
 from ..plant.damper import W_STEP
 from ..plant.model import N_DEVICES, BuildingModel
 from ..plant.observation import OBS_BOUND, Sensors, source_index
-from ..criteria.running import N_ACC, observe_kernel, peaks_from_running
+from ..criteria.running import N_ACC, observe_lanes, observe_lanes_parallel, peaks_from_running
 from .simulation import DT, N_SUB, Simulator, padded_grounds, policy_commands, report_progress
 
 
@@ -48,11 +48,11 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
     controlled = model.with_devices and policy is not None
     first = np.ones(L, dtype=np.bool_)
     active = np.ones(L, dtype=np.bool_)
-    observe_lanes = observe_kernel(L)
     for k in range(n_max):
         y = sim.outputs()
-        bad = observe_lanes(y, G[k], sim.u, first, active, acc, norm, weights, dt, terms, reward,
-                            src, inv_scale, OBS_BOUND, obs)
+        observe = observe_lanes_parallel if sim.parallel else observe_lanes  # the step's choice
+        bad = observe(y, G[k], sim.u, first, active, acc, norm, weights, dt, terms, reward,
+                      src, inv_scale, OBS_BOUND, obs)
         if bad:
             sim.check_finite()
             raise FloatingPointError(f"non-finite response at step {k}")

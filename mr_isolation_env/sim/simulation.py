@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .arena import Arena
-from ..compiled import PARALLEL_MIN_LANES
+from ..compiled import ParallelChooser
 from ..plant.damper import W_STEP
 from .fast_kernel import (
     ModalPlant,
@@ -45,10 +45,17 @@ class Simulator:
     ``w_step``: RK4 step bound of the damper's w-integration (ρ·|Δd|); ``fast``: use the
     modal, parallel kernel (:mod:`.fast_kernel`) instead of the dense reference
     (:mod:`.kernel`) — same scheme, same results to rounding.
+
+    ``parallel``: ``None`` (default) lets :attr:`chooser` pick the serial or the parallel
+    builds at every :meth:`step` (see :mod:`mr_isolation_env.compiled`: enough active
+    lanes, and measured to be faster); True/False forces them. :meth:`outputs` and the
+    caller's observation kernel follow :attr:`parallel`, the mode of the current step.
+    Results are bit for bit the same either way.
     """
 
     def __init__(self, model: BuildingModel, n_lanes: int = 1, dt: float = DT,
-                 n_sub: int = N_SUB, w_step: float = W_STEP, fast: bool = True) -> None:
+                 n_sub: int = N_SUB, w_step: float = W_STEP, fast: bool = True,
+                 parallel: bool | None = None) -> None:
         if int(n_lanes) != n_lanes or n_lanes < 1:
             raise ValueError(f"n_lanes must be a whole number ≥ 1, got {n_lanes}")
         if int(n_sub) != n_sub or n_sub < 1:
@@ -90,10 +97,14 @@ class Simulator:
             self.constants = Arena([(k, consts[k].shape, consts[k].dtype.type) for k in FAST_CONSTANTS])
             for k in FAST_CONSTANTS:
                 self.constants[k][...] = consts[k]
-            par = self.n_lanes >= PARALLEL_MIN_LANES
-            self._step_modal = step_lanes_modal_parallel if par else step_lanes_modal
-            self._outputs_modal = outputs_lanes_modal_parallel if par else outputs_lanes_modal
+        #: picks the serial or the parallel builds at each step (fast path only)
+        self.chooser = ParallelChooser(self.n_lanes, forced=parallel if self.fast else False)
         self._all = np.ones(n_lanes, dtype=np.bool_)
+
+    @property
+    def parallel(self) -> bool:
+        """Whether the current step runs the parallel builds (set by :meth:`step`)."""
+        return self.chooser.parallel
 
     # the mutable state lives in self.state; these are views of it (rebuilt on copy/pickle)
     w = property(lambda self: self.state.views["w"], doc="hysteretic variables w (L, 16)")
@@ -125,10 +136,13 @@ class Simulator:
         act = self._all if active is None else active
         if self.fast:
             m = self._modal
-            self._step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
-                             ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
-                             self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
-                             self.w_step)
+            n_active = self.n_lanes if active is None else int(np.count_nonzero(act))
+            par = self.chooser.tick(n_active)
+            step_modal = step_lanes_modal_parallel if par else step_lanes_modal
+            step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
+                       ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
+                       self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
+                       self.w_step)
         else:
             step_lanes(self._z, self.w, self.u, self.r, self._cache, commands, ag0, ag1, act,
                        self._Phi, self._Gg, self._Gf, self._P, self._p, self._decay,
@@ -137,8 +151,9 @@ class Simulator:
     def outputs(self) -> np.ndarray:
         """Current response samples (L, N_OUTPUTS); a view overwritten by the next call."""
         if self.fast:
-            self._outputs_modal(self._qf, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
-                                self._Dr, self._y)
+            outputs_modal = outputs_lanes_modal_parallel if self.parallel else outputs_lanes_modal
+            outputs_modal(self._qf, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
+                          self._Dr, self._y)
         else:
             outputs_lanes(self._z, self.r, self._Cz, self._Dr, self._y)
         return self._y

@@ -1,0 +1,241 @@
+"""Thread count and serial/parallel choice of the compiled kernels (issue #11).
+
+Results must not depend on either: every lane is computed by the same code in the
+serial and the parallel builds, whatever the number of threads and however often the
+chooser switches between them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+
+import numba
+import numpy as np
+import pytest
+
+from mr_isolation_env import compiled
+from mr_isolation_env.compiled import PARALLEL_MIN_LANES, ParallelChooser
+from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
+from mr_isolation_env.ground_motions import get_record
+from mr_isolation_env.sim.batch_runner import run_peaks_batch
+from mr_isolation_env.sim.simulation import Simulator, simulate_batch
+
+#: thread counts to compare (1, 2 and all numba allows)
+THREADS = sorted(n for n in {1, 2, numba.config.NUMBA_NUM_THREADS} if n <= numba.config.NUMBA_NUM_THREADS)
+
+
+@pytest.fixture(autouse=True)
+def _restore_threads():
+    yield
+    compiled.set_threads(None)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+@pytest.fixture(scope="module")
+def model():
+    from mr_isolation_env.evaluation.harness import make_env
+
+    return make_env().building
+
+
+@pytest.fixture(scope="module")
+def grounds():
+    """Ten short excitations (1.5 s of strong motion, scaled differently)."""
+    out = []
+    for i, name in enumerate(("El Centro", "Kobe")):
+        g = np.asarray(get_record(name).components("FP-x/FN-y"))
+        k = int(np.argmax(np.abs(g).sum(axis=1)))
+        for s in (0.5, 0.8, 1.0, 1.2, 1.5):
+            out.append(np.ascontiguousarray(g[max(0, k - 150):k + 150] * s))
+    return out
+
+
+def _random_policy(seed: int):
+    rng = np.random.default_rng(seed)
+    return lambda obs: rng.uniform(-0.1, 1.1, (obs.shape[0], 16))
+
+
+class _Flipping(ParallelChooser):
+    """A chooser that switches mode at random steps (a worst case for bit equality)."""
+
+    def __init__(self, n_lanes: int, seed: int) -> None:
+        super().__init__(n_lanes)
+        self._rng = np.random.default_rng(seed)
+
+    def tick(self, n_active=None) -> bool:
+        self.parallel = bool(self._rng.integers(2))
+        if self.parallel:
+            compiled.use_threads(self.threads)
+        return self.parallel
+
+
+def _run(sim: Simulator, G: np.ndarray, cmds: np.ndarray) -> np.ndarray:
+    ys = []
+    for k in range(G.shape[0] - 1):
+        ys.append(sim.outputs().copy())
+        sim.step(cmds[k], G[k], G[k + 1])
+    ys.append(sim.outputs().copy())
+    return np.array(ys)
+
+
+def test_simulator_bitwise_identical_serial_parallel_threads_and_switching(model, grounds):
+    G = np.stack([g for g in grounds], axis=1)  # (N, L, 2)
+    cmds = np.random.default_rng(3).uniform(0, 1, (G.shape[0], G.shape[1], 16))
+    ref_sim = Simulator(model, G.shape[1], parallel=False)
+    ref = _run(ref_sim, G, cmds)
+    assert not ref_sim.parallel
+    for n in THREADS:
+        compiled.set_threads(n)
+        sim = Simulator(model, G.shape[1], parallel=True)
+        out = _run(sim, G, cmds)
+        assert sim.parallel == (n > 1)
+        assert out.tobytes() == ref.tobytes(), f"{n} threads"
+        assert sim.w.tobytes() == ref_sim.w.tobytes()
+    compiled.set_threads(None)
+    sim = Simulator(model, G.shape[1])
+    sim.chooser = _Flipping(G.shape[1], seed=7)
+    assert _run(sim, G, cmds).tobytes() == ref.tobytes()
+
+
+def test_peaks_batch_bitwise_identical_across_thread_counts(model, grounds):
+    results = {}
+    for n, adaptive in [(1, True)] + [(n, False) for n in THREADS] + [(max(THREADS), True)]:
+        compiled.set_threads(n, adaptive=adaptive)
+        peaks = run_peaks_batch(model, grounds, _random_policy(11))
+        results[(n, adaptive)] = np.array([list(vars(p).values()) for p in peaks])
+    first = next(iter(results.values()))
+    for key, arr in results.items():
+        assert arr.tobytes() == first.tobytes(), key
+    hist = {}
+    for n in (1, max(THREADS)):
+        compiled.set_threads(n, adaptive=False)
+        hist[n] = np.array([h.y for h in simulate_batch(model, grounds, _random_policy(2))])
+    assert hist[1].tobytes() == hist[max(THREADS)].tobytes()
+
+
+def test_vector_env_bitwise_identical_across_thread_counts():
+    runs = []
+    for n, adaptive in [(1, True), (max(THREADS), False), (max(THREADS), True)]:
+        compiled.set_threads(n, adaptive=adaptive)
+        env = MRBaseIsolationVectorEnv(16)
+        obs, _ = env.reset(seed=4)
+        rng = np.random.default_rng(0)
+        trace = [obs]
+        for _ in range(150):
+            obs, r, term, trunc, info = env.step(rng.uniform(0, 1, (16, 16)).astype(np.float32))
+            trace += [obs, r]
+        runs.append(np.concatenate([np.ravel(t).astype(np.float64) for t in trace]))
+    for r in runs[1:]:
+        assert r.tobytes() == runs[0].tobytes()
+
+
+def test_parse_threads():
+    assert compiled.parse_threads(None) is None
+    assert compiled.parse_threads("auto") is None
+    assert compiled.parse_threads(" AUTO ") is None
+    assert compiled.parse_threads("3") == 3
+    for bad in ("0", "-1", "two", "1.5"):
+        with pytest.raises(ValueError, match="MR_ISOLATION_THREADS"):
+            compiled.parse_threads(bad)
+
+
+def test_threads_env_and_override(monkeypatch):
+    monkeypatch.setenv(compiled.THREADS_ENV, "1")
+    compiled.set_threads(None)
+    assert compiled.threads() == 1
+    monkeypatch.setenv(compiled.THREADS_ENV, "auto")
+    compiled.set_threads(None)
+    assert compiled.threads() == compiled.default_threads()
+    assert compiled.default_threads() == min(compiled.available_cores(), numba.config.NUMBA_NUM_THREADS)
+    monkeypatch.setenv(compiled.THREADS_ENV, str(numba.config.NUMBA_NUM_THREADS + 5))
+    compiled.set_threads(None)
+    with pytest.warns(RuntimeWarning, match="NUMBA_NUM_THREADS"):
+        assert compiled.threads() == numba.config.NUMBA_NUM_THREADS
+    with pytest.raises(ValueError):
+        compiled.set_threads(0)
+
+
+def _child_threads(q) -> None:
+    from mr_isolation_env import compiled as c
+
+    q.put((c.in_subprocess_worker(), c.threads()))
+
+
+@pytest.mark.parametrize("setting", [None, "2"])
+def test_subprocess_worker_default_is_one_thread(monkeypatch, setting):
+    if setting is None:
+        monkeypatch.delenv(compiled.THREADS_ENV, raising=False)
+    else:
+        monkeypatch.setenv(compiled.THREADS_ENV, setting)
+    ctx = multiprocessing.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child_threads, args=(q,))
+    p.start()
+    worker, n = q.get(timeout=120)
+    p.join(timeout=60)
+    assert worker
+    assert n == (1 if setting is None else min(2, numba.config.NUMBA_NUM_THREADS))
+    assert not compiled.in_subprocess_worker()
+
+
+def _drive(chooser: ParallelChooser, cost, n: int, clock: list[float]) -> list[bool]:
+    """Tick ``chooser`` n times on a fake clock, each iteration costing cost(parallel, k)."""
+    modes = []
+    for k in range(n):
+        par = chooser.tick()
+        modes.append(par)
+        clock[0] += cost(par, k)
+    return modes
+
+
+@pytest.fixture
+def fake_clock(monkeypatch):
+    clock = [0.0]
+    monkeypatch.setattr(compiled.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setattr(compiled, "use_threads", lambda n: None)
+    return clock
+
+
+def test_chooser_takes_the_faster_mode(fake_clock):
+    compiled.set_threads(2)
+    # idle: parallel twice as fast → parallel nearly always, probes of serial rare
+    ch = ParallelChooser(64)
+    modes = _drive(ch, lambda par, k: 1e-4 if par else 2e-4, 20_000, fake_clock)
+    assert ch.decisions[0][1] is True and np.mean(modes[2000:]) > 0.98
+    # contended: parallel 12× slower → serial, probes cut short: < 3 % overhead
+    ch = ParallelChooser(64)
+    t0 = fake_clock[0]
+    modes = _drive(ch, lambda par, k: 3e-3 if par else 2.5e-4, 20_000, fake_clock)
+    assert not any(d for _, d in ch.decisions)
+    assert (fake_clock[0] - t0) / (20_000 * 2.5e-4) < 1.03
+    # contention starts after 5000 iterations: the chooser leaves the parallel mode
+    ch = ParallelChooser(64)
+    modes = _drive(ch, lambda par, k: (1e-4 if k < 5000 else 1.5e-3) if par else 2e-4,
+                   10_000, fake_clock)
+    assert np.mean(modes[1000:5000]) > 0.95 and np.mean(modes[6000:]) < 0.05
+    # parallel only marginally faster (< 10 %): serial
+    ch = ParallelChooser(64)
+    modes = _drive(ch, lambda par, k: 1.9e-4 if par else 2e-4, 5000, fake_clock)
+    assert np.mean(modes[1000:]) < 0.05
+
+
+def test_chooser_ignores_pauses(fake_clock):
+    """A long pause (e.g. a training update) in a probe does not decide against parallel."""
+    compiled.set_threads(2)
+    ch = ParallelChooser(64)
+    modes = _drive(ch, lambda par, k: 5.0 if k % 97 == 0 else (1e-4 if par else 2e-4), 20_000,
+                   fake_clock)
+    assert np.mean(modes[5000:]) > 0.9
+
+
+def test_chooser_gating(fake_clock):
+    compiled.set_threads(1)
+    assert not any(_drive(ParallelChooser(64), lambda p, k: 1e-4, 100, fake_clock))
+    compiled.set_threads(2)
+    assert not any(_drive(ParallelChooser(PARALLEL_MIN_LANES - 1), lambda p, k: 1e-4, 100, fake_clock))
+    ch = ParallelChooser(64)
+    assert not any(ch.tick(PARALLEL_MIN_LANES - 1) for _ in range(100))
+    assert all(_drive(ParallelChooser(64, forced=True), lambda p, k: 1.0 if p else 1e-4, 100, fake_clock))
+    compiled.set_threads(2, adaptive=False)
+    assert all(_drive(ParallelChooser(64), lambda p, k: 1.0 if p else 1e-4, 100, fake_clock))
