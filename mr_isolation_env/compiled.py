@@ -147,11 +147,45 @@ def is_adaptive() -> bool:
     return _adaptive
 
 
+#: OpenMP settings a user may have chosen; if none is set, the pool is started passive
+WAIT_SETTINGS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "KMP_BLOCKTIME")
+_launched = False
+
+
+def launch_threads() -> None:
+    """Start numba's thread pool (once) with threads that sleep, not spin, when idle.
+
+    GNU OpenMP's idle threads spin for up to ~0.3 ms by default. Between two control
+    steps that spinning thread competes for the cores with the caller's own Python and
+    with other processes: on a busy machine every parallel region then waits for a time
+    slice (issue #11: 72 s against 8 s single-threaded). So unless the user has set one of
+    :data:`WAIT_SETTINGS`, ``OMP_WAIT_POLICY=PASSIVE`` is in the environment while the
+    pool starts (OpenMP reads it once, when its library loads) and removed afterwards.
+    A sleeping thread is woken per region (a few µs) and the scheduler runs a waking
+    thread promptly, so regions keep their speed when a core is taken.
+    """
+    global _launched
+    if _launched:
+        return
+    from numba.np.ufunc import parallel
+
+    passive = not any(k in os.environ for k in WAIT_SETTINGS)
+    if passive:
+        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        parallel._launch_threads()
+    finally:
+        if passive:
+            os.environ.pop("OMP_WAIT_POLICY", None)
+    _launched = True
+
+
 def use_threads(n: int) -> None:
     """Make the calling thread's parallel regions run on ``n`` threads (numba's count is
-    per calling thread)."""
+    per calling thread); starts the pool on first use (:func:`launch_threads`)."""
     import numba
 
+    launch_threads()
     if numba.get_num_threads() != n:
         numba.set_num_threads(n)
 
@@ -163,19 +197,30 @@ class ParallelChooser:
     the number of active lanes; it returns whether this iteration runs parallel and
     keeps it in :attr:`parallel`. ``forced``: True/False to bypass the timing (tests,
     benchmarks). The rule is in the module docstring.
+
+    The loop runs in its current mode in blocks of :attr:`BLOCK` iterations; a probe is
+    one block of the other mode between two blocks of the current one ("before",
+    "probe", "after"), compared with the mean of the two. Serial → parallel needs
+    :attr:`CONFIRM` winning probes in a row, parallel → serial one lost probe.
     """
 
-    #: iterations per timed block (the first of each block is dropped: it straddles a switch)
+    #: iterations per timed block (the first of each block is not averaged: it straddles
+    #: a switch and pays the threads' wake-up)
     BLOCK = 16
     #: iterations between probes: first, and the cap of the doubling
     FIRST_INTERVAL = 256
     MAX_INTERVAL = 8192
-    #: the parallel mode is kept only when its time is below GAIN × the serial time
+    #: the parallel mode wins only when its time is below GAIN × the serial time ...
     GAIN = 0.9
-    #: a current-mode block slower than SLOWDOWN × its reference probes at once
+    #: ... in CONFIRM probes in a row (to leave the serial mode)
+    CONFIRM = 2
+    #: in the parallel mode, a block slower than SLOWDOWN × its reference probes at once
     SLOWDOWN = 1.5
-    #: a probe is cut short once it has cost ABORT × a block of the current mode
+    #: a probe is cut short once it has taken ABORT × a block of the current mode
     ABORT = 1.5
+    #: probes lost by a wide margin are spaced so that they cost at most this fraction
+    #: of the wall time
+    PROBE_BUDGET = 0.02
     #: iterations longer than this many times the current mode's time (and than 50 ms)
     #: are not the loop's own (a training update, a pause) and are not counted
     OUTLIER = 50.0
@@ -190,12 +235,15 @@ class ParallelChooser:
         self._current = False         # the mode the loop runs outside probes
         self._phase = "before"        # before → probe → after → run → before …
         self._last: float | None = None
-        self._buf: list[float] = []
-        self._sum = 0.0
+        self._n = 0                   # iterations timed in this block
+        self._sum = 0.0               # their time, the block's first excluded
+        self._spent = 0.0             # their time, the block's first included
         self._ref = float("nan")      # per-iteration time of the current mode
         self._before = float("nan")
         self._probe = float("nan")
+        self._wins = 0
         self._countdown = 0
+        self._not_before = 0.0        # perf_counter time before which no probe starts
         self._interval = self.FIRST_INTERVAL
         self._iterations = 0
 
@@ -228,8 +276,8 @@ class ParallelChooser:
         if self._last is not None:
             self._record(now - self._last)
         self._last = now
-        if len(self._buf) >= self.BLOCK or self._aborted():
-            self._end_block()
+        if self._n >= self.BLOCK or self._aborted():
+            self._end_block(now)
         mode = (not self._current) if self._phase == "probe" else self._current
         return self._set(mode)
 
@@ -241,53 +289,60 @@ class ParallelChooser:
         return mode
 
     def _record(self, dt: float) -> None:
-        if not self._buf:          # first of a block: straddles a switch or a gap
-            self._buf.append(-1.0)
-            return
-        ref = self._ref if self._phase != "probe" else self._before
+        ref = self._before if self._phase == "probe" else self._ref
         if dt > 0.05 and ref == ref and dt > self.OUTLIER * ref:
-            return
-        self._buf.append(dt)
-        self._sum += dt
+            return  # not the loop's own time
+        if self._n:
+            self._sum += dt
+        self._spent += dt
+        self._n += 1
 
     def _aborted(self) -> bool:
         return (self._phase == "probe" and self._before == self._before
-                and self._sum > self.ABORT * self.BLOCK * self._before)
+                and self._spent > self.ABORT * self.BLOCK * self._before)
 
-    def _end_block(self) -> None:
-        counted = len(self._buf) - 1
-        mean = self._sum / counted if counted > 0 else float("inf")
-        if self._aborted():
-            mean = float("inf")
-        self._buf.clear()
-        self._sum = 0.0
+    def _end_block(self, now: float) -> None:
+        aborted = self._aborted()
+        mean = self._sum / (self._n - 1) if self._n > 1 and not aborted else float("inf")
+        spent, n = self._spent, self._n
+        self._n, self._sum, self._spent = 0, 0.0, 0.0
         if self._phase == "before":
             self._before = mean
             self._phase = "probe"
         elif self._phase == "probe":
             self._probe = mean
             self._phase = "after"
+            excess = spent - n * self._before  # what the probe cost over the current mode
+            self._not_before = now + max(0.0, excess) / self.PROBE_BUDGET
         elif self._phase == "after":
-            cur = 0.5 * (self._before + mean)
-            t_par, t_ser = (self._probe, cur) if not self._current else (cur, self._probe)
-            new = bool(t_par < self.GAIN * t_ser)
-            if new != self._current:
-                self._interval = self.FIRST_INTERVAL
-                self._ref = self._probe
-            else:
-                self._interval = min(2 * self._interval, self.MAX_INTERVAL)
-                self._ref = cur
-            self._current = new
-            self.decisions.append((self._iterations, new))
-            self._phase = "run"
-            self._countdown = self._interval
+            self._decide(0.5 * (self._before + mean))
         else:  # run
             self._countdown -= self.BLOCK
-            if mean > self.SLOWDOWN * self._ref:
-                self._interval = self.FIRST_INTERVAL
-                self._countdown = 0
+            if self._current and mean > self.SLOWDOWN * self._ref:
+                self._interval = self.FIRST_INTERVAL   # the parallel mode slowed down:
+                self._countdown = 0                   # contention? probe now
+                self._not_before = 0.0
             else:
                 self._ref = 0.8 * self._ref + 0.2 * mean
-            if self._countdown <= 0:
+            if self._countdown <= 0 and now >= self._not_before:
                 self._before = mean
                 self._phase = "probe"
+
+    def _decide(self, cur: float) -> None:
+        t_par, t_ser = (self._probe, cur) if not self._current else (cur, self._probe)
+        par_wins = bool(t_par < self.GAIN * t_ser)
+        self._wins = self._wins + 1 if par_wins else 0
+        new = par_wins and (self._current or self._wins >= self.CONFIRM)
+        if new != self._current:
+            self._interval = self.FIRST_INTERVAL
+            self._ref = self._probe
+        elif par_wins and not self._current:   # a first win: confirm at once
+            self._interval = 0
+            self._ref = cur
+        else:
+            self._interval = min(max(2 * self._interval, self.FIRST_INTERVAL), self.MAX_INTERVAL)
+            self._ref = cur
+        self._current = new
+        self.decisions.append((self._iterations, new))
+        self._phase = "run"
+        self._countdown = self._interval

@@ -202,7 +202,8 @@ def test_chooser_takes_the_faster_mode(fake_clock):
     # idle: parallel twice as fast → parallel nearly always, probes of serial rare
     ch = ParallelChooser(64)
     modes = _drive(ch, lambda par, k: 1e-4 if par else 2e-4, 20_000, fake_clock)
-    assert ch.decisions[0][1] is True and np.mean(modes[2000:]) > 0.98
+    assert [d for _, d in ch.decisions[:2]] == [False, True]  # confirmed by a second probe
+    assert ch.decisions[1][0] < 100 and np.mean(modes[2000:]) > 0.98
     # contended: parallel 12× slower → serial, probes cut short: < 3 % overhead
     ch = ParallelChooser(64)
     t0 = fake_clock[0]
