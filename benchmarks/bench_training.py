@@ -1,0 +1,31 @@
+"""Training throughput: env steps per second during SB3 training, and the share of it in the env.
+
+    python benchmarks/bench_training.py [timesteps] [algo]
+
+Trains on ``out-of-sample-train`` with the shipped hyper-parameters, no validation (so the
+figures are of the training proper), and prints the env steps per second, the share of
+wall time spent stepping the env (the rest is SB3: rollout bookkeeping, the policy's
+forward passes and the gradient updates) and the same for the residual action form over
+the hierarchical controller with LQG features (the scripted controller and the Kalman
+filter run inside the env side).
+"""
+import sys
+import tempfile
+
+from agents.spec import AgentSpec
+from agents.train import train
+from mr_isolation_env.evaluation.bench import machine
+
+if __name__ == "__main__":
+    steps = int(sys.argv[1]) if len(sys.argv) > 1 else 200_000
+    algo = sys.argv[2] if len(sys.argv) > 2 else "ppo"
+    print(machine())
+    for label, kw in (("voltage (default observation)", {}),
+                      ("residual over hierarchical + lqg features, repeat 4",
+                       {"action": "residual", "base": "hierarchical", "features": ("lqg",),
+                        "action_repeat": 4})):
+        with tempfile.TemporaryDirectory() as out:
+            res = train(AgentSpec(algorithm=algo, val_suite=None, **kw), steps, out=out, seed=0,
+                        tensorboard=False)
+        print(f"{algo} {label}: {res.timesteps} agent steps in {res.wall_s:.1f} s, "
+              f"{res.env_steps_per_s:,.0f} env steps/s, {100 * res.env_time_share:.0f} % of the time in the env")
