@@ -112,3 +112,20 @@ def test_out_of_sample_suites_hold_no_benchmark_station_or_event():
     excluded = sorted(int(r.metadata["rsn"]) for r in fema if is_benchmark_related(r))
     assert excluded == [174, 181, 182, 721, 821, 1063, 1086, 1111, 1116, 1244, 1485, 1503, 1504,
                         1517, 1529]
+
+
+def test_gym_make_uses_the_shipped_benchmark_with_no_configuration(monkeypatch):
+    import gymnasium as gym
+
+    import mr_isolation_env  # noqa: F401
+    from mr_isolation_env.plant.building import BENCHMARK_LABEL
+
+    monkeypatch.delenv("MR_ISOLATION_RECORDS", raising=False)
+    env = gym.make("MRBaseIsolation-v0")
+    e = env.unwrapped
+    assert e.building.superstructure.source == BENCHMARK_LABEL
+    np.testing.assert_array_equal(e.building.superstructure.K, benchmark_superstructure().K)
+    assert [r.name for r in e._records] == [x.name for x in BENCHMARK_RECORDS]
+    assert all("mr_isolation_env/data" in r.source for r in e._records)
+    _, info = env.reset(seed=0, options={"record": "Rinaldi", "orientation": "FP-x/FN-y"})
+    assert info["record"] == "Rinaldi"

@@ -204,3 +204,18 @@ def test_rl_zoo3_trains_the_registered_env(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     assert list(tmp_path.rglob("MRBaseIsolation-v0.zip")) and list(tmp_path.rglob("vecnormalize.pkl"))
+
+
+def test_compare_cli_prints_intervals_and_paired_differences(structured_run, tmp_path):
+    from typer.testing import CliRunner
+
+    from mr_isolation_env.cli import app
+
+    out = tmp_path / "cmp.md"
+    res = CliRunner().invoke(app, ["compare", "--agents", f"res=sb3:{structured_run}|sb3:{structured_run}/model.zip",
+                                   "--controllers", "passive-off,hierarchical", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    text = out.read_text()
+    assert "| res (2 seeds) |" in text and "| res | hierarchical |" in text and "/14" in text
+    bad = CliRunner().invoke(app, ["compare", "--agents", "res"])
+    assert bad.exit_code == 2 and "NAME=sb3" in " ".join(bad.output.split())
