@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from mr_isolation_env.plant.model import ControlModel
-from mr_isolation_env.plant.observation import FIELD_SCALES, ObservationLayout
+from mr_isolation_env.plant.observation import ObservationLayout
 
 from .spec import AgentSpec
 
@@ -24,10 +24,10 @@ LQG_FORCE_SCALE_KN = 1000.0
 
 
 def _base_policy(name: str, model: ControlModel, layout: ObservationLayout):
-    from baselines.registry import policy_factory
+    """The scripted controller ``name`` (its defaults) on the env's model and layout."""
+    from baselines import ClippedOptimal, Hierarchical
 
-    cls = policy_factory(name).__self__  # the class behind Class.from_env
-    return cls(model, layout)
+    return {"hierarchical": Hierarchical, "clipped-optimal": ClippedOptimal}[name](model, layout)
 
 
 class AgentInterface:
@@ -121,7 +121,3 @@ class AgentInterface:
             return np.clip(self._base_cmd + s.residual_scale * a, 0.0, 1.0)
         return self._base_cmd * 0.5 * (a + 1.0)  # "scaled"
 
-
-def agent_observation_scale(fields: tuple[str, ...]) -> np.ndarray:
-    """Physical scale of each agent observation entry (for documentation and checks)."""
-    return np.concatenate([FIELD_SCALES[f] for f in fields])

@@ -40,8 +40,9 @@ class SB3VecEnv(VecEnv):
 
     def __init__(self, num_envs: int = 8, config: dict[str, Any] | None = None,
                  spec: AgentSpec | None = None, seed: int | None = None) -> None:
+        # without a spec: the plain voltage action on the env ``config`` describes as a whole
         self.agent_spec = spec or AgentSpec(observation=tuple((config or {}).get(
-            "observation", ("base_disp", "base_vel", "force"))), suites=("fema-farfield",))
+            "observation", ("base_disp", "base_vel", "force"))))
         cfg = self.agent_spec.env_config(training=True) if spec is not None else {}
         cfg.update(config or {})
         self.venv = MRBaseIsolationVectorEnv(num_envs, cfg, autoreset_mode=AutoresetMode.SAME_STEP)

@@ -1,0 +1,38 @@
+"""Agents shipped in the package resolve by name and reproduce their recorded tables."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.loading import shipped_dir, shipped_names  # noqa: E402
+from mr_isolation_env.criteria.indices import J_NAMES  # noqa: E402
+from mr_isolation_env.evaluation.harness import evaluate  # noqa: E402
+from mr_isolation_env.policy_names import policy_factory  # noqa: E402
+
+
+def test_shipped_agents_are_listed_and_unknown_names_list_them():
+    names = shipped_names()
+    assert "ppo" in names
+    with pytest.raises(KeyError) as e:
+        policy_factory("agent:nope")
+    assert "ppo" in str(e.value)
+
+
+@pytest.mark.slow
+def test_agent_ppo_reproduces_its_benchmark_table():
+    """`mr-isolation evaluate --policies agent:ppo` gives the table recorded at shipping."""
+    entry = json.loads((shipped_dir() / "ppo.json").read_text())
+    assert entry["kind"] == "sb3" and entry["provenance"]["seed"] in (0, 1, 2)
+    # trained and selected without the benchmark's records
+    spec = json.loads((shipped_dir() / entry["run"] / "agent.json").read_text())["spec"]
+    assert "benchmark" not in spec["suites"] and spec["val_suite"] == "out-of-sample-val"
+    df = evaluate({"agent:ppo": policy_factory("agent:ppo")})
+    assert len(df) == 14
+    m = df[list(J_NAMES)].mean()
+    np.testing.assert_allclose([m[j] for j in J_NAMES], [entry["benchmark_mean"][j] for j in J_NAMES],
+                               atol=2e-6)
