@@ -136,13 +136,20 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
           seed: int = 0, n_envs: int | None = None, hyperparams: str | Path | dict | None = None,
           eval_freq: int = 100_000, checkpoint_freq: int = 0, progress_bar: bool = False,
           tensorboard: bool = True, device: str = "cpu", verbose: int = 0,
-          command: str | None = None) -> TrainResult:
+          command: str | None = None, torch_threads: int = 1) -> TrainResult:
     """Train and save an agent (see module docstring); returns what the run produced.
 
     ``timesteps``: agent steps over all lanes (default: the YAML's ``n_timesteps``);
     ``hyperparams``: a RL Zoo YAML path, a dict (one section), or None (the shipped file
-    of the spec's algorithm).
+    of the spec's algorithm); ``torch_threads``: PyTorch's intra-op threads (default 1:
+    the networks are small, and next to a busy core two threads trained PPO 4.7× slower
+    than one here — benchmarks/bench_training.py).
     """
+    import torch
+
+    if not (isinstance(torch_threads, int) and torch_threads >= 1):
+        raise ValueError(f"torch_threads must be a whole number ≥ 1, got {torch_threads!r}")
+    torch.set_num_threads(torch_threads)
     from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
     from .vec_env import SB3VecEnv

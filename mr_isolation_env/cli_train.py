@@ -95,7 +95,9 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
               hyperparams: Optional[Path] = typer.Option(None, "--hyperparams", help="RL Zoo YAML file"),
               eval_freq: int = typer.Option(100_000, "--eval-freq", min=1),
               checkpoint_freq: int = typer.Option(0, "--checkpoint-freq", min=0),
-              progress: bool = typer.Option(True, "--progress/--no-progress")) -> None:
+              progress: bool = typer.Option(True, "--progress/--no-progress"),
+              torch_threads: int = typer.Option(1, "--torch-threads", min=1,
+                                                help="PyTorch threads (1 is fastest for these small networks)")) -> None:
         """Train an SB3 agent on the batched env, out of sample (needs the \\[train] extra)."""
         try:
             from agents.spec import AgentSpec
@@ -127,7 +129,7 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
         try:
             res = run(spec, timesteps, out=out, seed=seed, n_envs=n_envs, hyperparams=hyperparams,
                       eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, progress_bar=progress,
-                      command=command)
+                      command=command, torch_threads=torch_threads)
         except ValueError as exc:
             raise typer.BadParameter(str(exc), param_hint="--hyperparams/--algo") from None
         typer.echo(f"saved {res.folder} ({res.timesteps} steps in {res.wall_s:.0f} s, "
