@@ -194,15 +194,26 @@ class AbsoluteVelocityObserver:
 
     def reset(self, n_lanes: int = 1) -> None:
         self._x = np.zeros((n_lanes, self._PhiT.shape[0]))
-        self._prev: np.ndarray | None = None
+        self._prev = np.zeros((n_lanes, 3))
+        self._first = np.ones(n_lanes, dtype=bool)
+
+    def reset_lanes(self, lanes: np.ndarray) -> None:
+        """Restart the estimate (building at rest) in the lanes of the bool mask ``lanes``."""
+        if self._x.shape[0] == len(lanes):
+            self._x[lanes] = 0.0
+            self._first[lanes] = True
 
     def update(self, base_disp: np.ndarray, base_vel: np.ndarray, force: np.ndarray) -> np.ndarray:
         """Advance to the current sample; returns the absolute base velocity (L, 3)."""
         Fb = -(base_disp @ self._KbT + base_vel @ self._CbT) + force @ self._P
         if self._x.shape[0] != Fb.shape[0]:
             self.reset(Fb.shape[0])
-        if self._prev is not None:
-            self._x = self._x @ self._PhiT + self._prev @ self._G0T + Fb @ self._G1T
+        if not self._first.all():
+            x = self._x @ self._PhiT + self._prev @ self._G0T + Fb @ self._G1T
+            if self._first.any():                      # lanes at their first sample stay at rest
+                x[self._first] = self._x[self._first]
+            self._x = x
+        self._first[:] = False
         self._prev = Fb
         return self._x[:, -3:].copy()
 
@@ -265,6 +276,15 @@ class StructuredPolicy(MeasuredPolicy):
             self._observer.reset(n_lanes)
         self._x = np.zeros((n_lanes, 54))
         self.last_desired_force = np.zeros((n_lanes, 16))
+
+    def reset_lanes(self, lanes: np.ndarray) -> None:
+        """Restart the estimators (observer, Kalman filter) in the lanes of the mask ``lanes``
+        (new episodes there, as in a vector env)."""
+        lanes = np.asarray(lanes, dtype=bool)
+        if self._observer is not None:
+            self._observer.reset_lanes(lanes)
+        if self._x.shape[0] == len(lanes):
+            self._x[lanes] = 0.0
 
     def features(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """The used features (L, 16) of the current observation; advances the estimators."""

@@ -1,0 +1,145 @@
+"""The structured controller (agents.structured), its CMA-ES search (agents.search) and the
+shipped result (agents/shipped/cmaes.json)."""
+
+from __future__ import annotations
+
+import json
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.search import CaseSet, load_result, objective, search
+from agents.structured import FEATURES, StructuredPolicy, default_params, validate_params
+from baselines.clipped_optimal import ClippedOptimal, design_lqg
+from mr_isolation_env.evaluation.harness import evaluate, make_env
+
+SHIPPED = Path(__file__).resolve().parents[1] / "agents" / "shipped" / "cmaes.json"
+SHORT_TRAIN = ["Nahanni, Canada / Site 2", "Northridge / Canyon Country-WLC"]
+SHORT_VAL = ["Gazli, USSR / Karakyr"]
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env()
+
+
+def _obs_sequence(env, n_steps: int = 20, n_lanes: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(7)
+    size = env.unwrapped.observation_layout.size
+    return rng.normal(scale=0.3, size=(n_steps, n_lanes, size)).astype(np.float32)
+
+
+def _run(policy, seq: np.ndarray) -> np.ndarray:
+    policy.reset(seq.shape[1])
+    return np.stack([policy.act(o) for o in seq])
+
+
+def test_policy_acts_in_range_and_is_deterministic(env):
+    w = {f: 0.3 * (-1) ** i for i, f in enumerate(FEATURES)}
+    p = StructuredPolicy.from_env(env, default_params(w))
+    seq = _obs_sequence(env)
+    a = _run(p, seq)
+    b = _run(p, seq)
+    assert a.shape == (20, 3, 16)
+    assert np.all((a >= 0) & (a <= 1))
+    assert np.array_equal(a, b)
+    assert 0 < a.mean() < 1 and len(np.unique(a)) > 10     # continuous, not constant
+    p.reset(1)
+    assert p.act(seq[0, 0]).shape == (16,)
+
+
+def test_special_cases_are_the_scripted_controllers(env):
+    seq = _obs_sequence(env)
+    on = _run(StructuredPolicy.from_env(env, default_params({"bias": 1.0})), seq)
+    assert np.all(on == 1.0)
+    lqg = default_params({"lqg": 1.0})["lqg"]
+    co = ClippedOptimal(env.model, env.observation_layout,
+                        design=design_lqg(env.model, **{**lqg, "noise_rms": tuple(lqg["noise_rms"])}))
+    s = StructuredPolicy.from_env(env, default_params({"lqg": 1.0}))
+    assert np.array_equal(_run(s, seq), _run(co, seq))
+
+
+def test_population_lanes_are_members(env):
+    seq = _obs_sequence(env, n_lanes=2)
+    th = np.zeros((2, len(FEATURES)))
+    th[0, FEATURES.index("sky_velocity")] = 1.5
+    th[1, FEATURES.index("stroke")] = 2.0
+    pop = StructuredPolicy.population(env, th)
+    both = _run(pop, np.concatenate([seq, seq], axis=1))
+    for m in range(2):
+        single = StructuredPolicy.from_env(env, {"weights": dict(zip(FEATURES, th[m]))})
+        np.testing.assert_allclose(both[:, 2 * m:2 * m + 2], _run(single, seq), rtol=0, atol=1e-12)
+
+
+def test_reset_lanes_restarts_only_those_lanes(env):
+    seq = _obs_sequence(env, n_lanes=2)
+    w = {"sky_velocity": 1.0, "lqg_force": 0.5, "hier": 0.5}
+    p = StructuredPolicy.from_env(env, {"weights": w})
+    first = _run(p, seq)
+    p.reset_lanes(np.array([True, False]))
+    again = np.stack([p.act(o) for o in seq])
+    np.testing.assert_array_equal(again[:, 0], first[:, 0])      # lane 0 starts afresh
+    assert not np.array_equal(again[:, 1], first[:, 1])          # lane 1 keeps its estimate
+
+
+@pytest.mark.parametrize("params", [
+    {"weights": {"nope": 1.0}},
+    {"weights": {"bias": float("nan")}},
+    {"scales": {"stroke_m": -0.1}},
+    {"lqg": {"d_ref": 0.0}},
+    {"zeta_kn": -1.0},
+    {"leak_time_s": -1.0},
+    {"colour": 1},
+])
+def test_bad_parameters_raise(params):
+    with pytest.raises(ValueError):
+        validate_params(params)
+
+
+def test_bad_thetas_raise(env):
+    with pytest.raises(ValueError):
+        StructuredPolicy.population(env, np.zeros((2, 3)))
+    with pytest.raises(ValueError):
+        StructuredPolicy.population(env, np.zeros((2, len(FEATURES)))).reset(3)
+
+
+def test_objective_is_the_target_minimax():
+    J = {"J3": 0.55, "J4": 0.85, "J5": 0.90}
+    assert objective(J) == pytest.approx(1.5)
+    assert objective({**J, "J5": 1.8}) == pytest.approx(2.0 + 0.5 * 4 / 3)
+
+
+def test_tiny_search_writes_valid_json(tmp_path):
+    out = tmp_path / "r.json"
+    r = search(seed=3, generations=2, popsize=3, batch_records=1, features=["bias", "sky"],
+               x0={"sky": 0.5}, train_records=SHORT_TRAIN, val_records=SHORT_VAL, val_every=1,
+               train_max_duration_s=8.0, out=out, log=None)
+    data = load_result(out)
+    assert data == json.loads(json.dumps(r))
+    assert data["policy"] == "agents.structured:StructuredPolicy"
+    assert data["env_config"]["observation"] == ["base_disp", "base_vel", "force"]
+    prov = data["provenance"]
+    assert prov["seed"] == 3 and prov["generations"] == 2
+    assert prov["evaluations"] == 2 * 3 * 2          # generations × popsize × cases
+    assert len(data["learning_curve"]) == 3           # gen 0, 1, 2
+    assert prov["val_score"] == pytest.approx(min(s for _, s in data["learning_curve"]), abs=1e-5)
+    w = data["params"]["weights"]
+    assert set(w) == set(FEATURES)
+    assert all(w[f] == 0.0 for f in FEATURES if f not in ("bias", "sky"))
+    # the recorded validation J is what the selected parameters give
+    val = CaseSet("out-of-sample-val", SHORT_VAL)
+    J = val.run(np.array([[w[f] for f in FEATURES]]), data["params"])[0]
+    assert objective(J) == pytest.approx(prov["val_score"], abs=1e-9)
+
+
+def test_shipped_agent_reproduces_its_benchmark_numbers():
+    data = load_result(SHIPPED)
+    assert data["provenance"]["train_suite"] == "out-of-sample-train"
+    assert data["provenance"]["val_suite"] == "out-of-sample-val"
+    df = evaluate({"cmaes": partial(StructuredPolicy.from_env, params=data["params"])},
+                  suite="benchmark")
+    assert len(df) == 14
+    for k in ("J3", "J4", "J5"):
+        assert df[k].mean() == pytest.approx(data["benchmark"][k], abs=0.005), k
