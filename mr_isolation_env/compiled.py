@@ -33,8 +33,13 @@ parked behind the other process. The choice above falls back to the serial build
 and picks the parallel ones wherever they still win (large lane counts). Lanes are
 independent, so results are bit for bit the same in either mode and for any thread count.
 
-The threading layer is numba's default (OpenMP where installed, else workqueue); the
-choice above is what keeps it from losing to the serial path under contention.
+The threading layer and its wait policy are numba's and OpenMP's defaults (OpenMP where
+installed, else workqueue; idle OpenMP threads spin briefly, then sleep). Measured on the
+2-core development VM, a passive pool (``OMP_WAIT_POLICY=PASSIVE``: no spinning) holds up
+better when a core is taken but costs a thread wake-up per region, which made the
+parallel builds ~2× slower than spinning ones on idle cores (evaluation, N = 16) — the
+chooser gives the contention case to the serial builds instead. Users may still set
+``OMP_WAIT_POLICY`` / ``GOMP_SPINCOUNT`` themselves; the chooser measures whatever results.
 """
 
 from __future__ import annotations
@@ -147,45 +152,11 @@ def is_adaptive() -> bool:
     return _adaptive
 
 
-#: OpenMP settings a user may have chosen; if none is set, the pool is started passive
-WAIT_SETTINGS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "KMP_BLOCKTIME")
-_launched = False
-
-
-def launch_threads() -> None:
-    """Start numba's thread pool (once) with threads that sleep, not spin, when idle.
-
-    GNU OpenMP's idle threads spin for up to ~0.3 ms by default. Between two control
-    steps that spinning thread competes for the cores with the caller's own Python and
-    with other processes: on a busy machine every parallel region then waits for a time
-    slice (issue #11: 72 s against 8 s single-threaded). So unless the user has set one of
-    :data:`WAIT_SETTINGS`, ``OMP_WAIT_POLICY=PASSIVE`` is in the environment while the
-    pool starts (OpenMP reads it once, when its library loads) and removed afterwards.
-    A sleeping thread is woken per region (a few µs) and the scheduler runs a waking
-    thread promptly, so regions keep their speed when a core is taken.
-    """
-    global _launched
-    if _launched:
-        return
-    from numba.np.ufunc import parallel
-
-    passive = not any(k in os.environ for k in WAIT_SETTINGS)
-    if passive:
-        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
-    try:
-        parallel._launch_threads()
-    finally:
-        if passive:
-            os.environ.pop("OMP_WAIT_POLICY", None)
-    _launched = True
-
-
 def use_threads(n: int) -> None:
     """Make the calling thread's parallel regions run on ``n`` threads (numba's count is
-    per calling thread); starts the pool on first use (:func:`launch_threads`)."""
+    per calling thread)."""
     import numba
 
-    launch_threads()
     if numba.get_num_threads() != n:
         numba.set_num_threads(n)
 
