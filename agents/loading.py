@@ -158,14 +158,22 @@ def shipped_dir() -> Path:
 
 
 def shipped_names() -> list[str]:
+    """Names of the shipped agents: ``agents/shipped/NAME.json`` and, for per-seed runs kept
+    beside a shipped agent, ``agents/shipped/FOLDER/NAME.json`` as ``FOLDER/NAME``."""
     folder = shipped_dir()
-    return sorted(p.stem for p in folder.glob("*.json")) if folder.is_dir() else []
+    if not folder.is_dir():
+        return []
+    names = [p.stem for p in folder.glob("*.json")]
+    names += [f"{p.parent.name}/{p.stem}" for p in folder.glob("*/*.json") if p.name != META]
+    return sorted(names)
 
 
 def agent_factory(name: str) -> Callable[[Any], Any]:
     """The factory behind ``agent:NAME`` (an agent shipped in ``agents/shipped``)."""
+    if ".." in name or name.startswith("/") or name.count("/") > 1:
+        raise KeyError(f"agent name {name!r}: NAME or FOLDER/NAME; shipped: {', '.join(shipped_names())}")
     path = shipped_dir() / f"{name}.json"
-    if not path.is_file():
+    if not path.is_file() or name not in shipped_names():
         raise KeyError(f"no shipped agent {name!r}; shipped: {', '.join(shipped_names()) or 'none'}")
     data = json.loads(path.read_text())
     kind = data.get("kind")

@@ -52,7 +52,7 @@ import numpy as np
 
 from baselines.base import MeasuredPolicy, shaped_like
 from baselines.clipped_optimal import design_lqg
-from baselines.hierarchical import hierarchical_commands
+from baselines.hierarchical import DEFAULT_LEAK_TIME_S, DEFAULT_ZETA_KN, AbsoluteVelocityObserver, hierarchical_commands
 from mr_isolation_env.plant.model import ControlModel
 from mr_isolation_env.plant.observation import ObservationLayout
 
@@ -64,9 +64,8 @@ DEFAULT_SCALES: dict[str, float] = {"stroke_m": 0.3, "velocity_m_s": 0.5, "force
 #: LQG design of the ``lqg`` features (arguments of baselines.design_lqg; SI: m, -, kN, m/s²)
 DEFAULT_LQG: dict[str, Any] = {"d_ref": 0.15, "drift_ref": 0.01, "force_ref": 1000.0,
                                "ground_rms": 3.0, "noise_rms": [1e-3, 1e-4, 1e-2, 1e-3]}
-#: ζ (kN) of the ``hier`` feature and the observer's drift time constant (s)
-DEFAULT_ZETA_KN = 4750.0
-DEFAULT_LEAK_TIME_S = 30.0
+#: ζ (kN) of the ``hier`` feature and the observer's drift time constant (s): the
+#: hierarchical controller's (baselines.hierarchical.DEFAULT_ZETA_KN, DEFAULT_LEAK_TIME_S)
 #: observation fields the policy needs (the env's defaults)
 OBSERVATION_FIELDS: tuple[str, ...] = ("base_disp", "base_vel", "force")
 _LQG_CAP = 3.0
@@ -139,83 +138,6 @@ def validate_params(params: Mapping[str, Any]) -> dict[str, Any]:
         raise ValueError(f"leak_time_s must be ≥ 0 s (0: no leak), got {lt}")
     out["leak_time_s"] = lt
     return out
-
-
-class AbsoluteVelocityObserver:
-    """Absolute base velocity (m/s, rad/s) from the default measurements and the env's model.
-
-    The superstructure and the base, as one free body in absolute coordinates, are driven
-    only by the bearing and device forces on the base (SPEC §1.4 with a_b = ü_b + a_g the
-    base's absolute acceleration):
-
-        M_s ü + M_s R a_b + C_s u̇ + K_s u = 0
-        Rᵀ M_s ü + (Rᵀ M_s R + m_b) a_b = F_b,    F_b = −(K_b u_b + C_b u̇_b) + Pᵀ F
-
-    u_b, u̇_b the measured base displacement and velocity relative to the ground, F the
-    measured device forces on the base (kN). This 51-state model (u, u̇, v_b = ∫ a_b) is
-    discretised exactly at the control period with F_b linear between samples
-    (first-order hold); the rigid-body velocity leaks with time constant ``leak_time``
-    (s; 0 = no leak) so a bias cannot make it drift. The same construction as the
-    hierarchical controller's "estimated" velocity (baselines/hierarchical.py).
-    """
-
-    def __init__(self, model: ControlModel, leak_time: float = DEFAULT_LEAK_TIME_S) -> None:
-        from scipy.linalg import expm
-
-        if not (math.isfinite(leak_time) and leak_time >= 0):
-            raise ValueError(f"leak_time must be ≥ 0 s (0: no leak), got {leak_time}")
-        b = model.building
-        s = b.superstructure
-        Mi = np.linalg.inv(np.asarray(b.mass_matrix))
-        n = 24
-        A = np.zeros((2 * n + 3, 2 * n + 3))
-        A[:n, n:2 * n] = np.eye(n)
-        A[n:, :n] = -Mi[:, :n] @ s.K
-        A[n:, n:2 * n] = -Mi[:, :n] @ s.C
-        if leak_time > 0:
-            A[2 * n:, 2 * n:] -= np.eye(3) / leak_time
-        B = np.zeros((2 * n + 3, 3))
-        B[n:] = Mi[:, n:]
-        h = float(model.dt)
-        m = A.shape[0]
-        aug = np.zeros((m + 6, m + 6))
-        aug[:m, :m] = A * h
-        aug[:m, m:m + 3] = B * h
-        aug[m:m + 3, m + 3:] = np.eye(3)
-        E = expm(aug)
-        Phi, Gam, Lam = E[:m, :m], E[:m, m:m + 3], E[:m, m + 3:]
-        self._PhiT = Phi.T.copy()
-        self._G0T = (Gam - Lam).T.copy()
-        self._G1T = Lam.T.copy()
-        self._KbT = np.asarray(b.K_b).T.copy()
-        self._CbT = np.asarray(b.C_b).T.copy()
-        self._P = np.asarray(model.P)
-        self.reset(1)
-
-    def reset(self, n_lanes: int = 1) -> None:
-        self._x = np.zeros((n_lanes, self._PhiT.shape[0]))
-        self._prev = np.zeros((n_lanes, 3))
-        self._first = np.ones(n_lanes, dtype=bool)
-
-    def reset_lanes(self, lanes: np.ndarray) -> None:
-        """Restart the estimate (building at rest) in the lanes of the bool mask ``lanes``."""
-        if self._x.shape[0] == len(lanes):
-            self._x[lanes] = 0.0
-            self._first[lanes] = True
-
-    def update(self, base_disp: np.ndarray, base_vel: np.ndarray, force: np.ndarray) -> np.ndarray:
-        """Advance to the current sample; returns the absolute base velocity (L, 3)."""
-        Fb = -(base_disp @ self._KbT + base_vel @ self._CbT) + force @ self._P
-        if self._x.shape[0] != Fb.shape[0]:
-            self.reset(Fb.shape[0])
-        if not self._first.all():
-            x = self._x @ self._PhiT + self._prev @ self._G0T + Fb @ self._G1T
-            if self._first.any():                      # lanes at their first sample stay at rest
-                x[self._first] = self._x[self._first]
-            self._x = x
-        self._first[:] = False
-        self._prev = Fb
-        return self._x[:, -3:].copy()
 
 
 class StructuredPolicy(MeasuredPolicy):

@@ -138,6 +138,36 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
         typer.echo(f"evaluate with: mr-isolation evaluate --policies sb3:{res.folder},hierarchical,clipped-optimal")
 
     @app.command()
+    def search(seeds: str = typer.Option("0", "--seeds", help="comma-separated seeds"),
+               generations: int = typer.Option(36, "--generations", min=1),
+               val_every: int = typer.Option(3, "--val-every", min=1),
+               time_limit: Optional[float] = typer.Option(None, "--time-limit", help="seconds per seed"),
+               runs_dir: Optional[Path] = typer.Option(None, "--runs-dir", help="every seed's JSON here"),
+               out: Optional[Path] = typer.Option(None, "--out", help="the best seed's JSON (by validation)")) -> None:
+        """Direct policy search (CMA-ES) of the structured controller, out of sample
+        (docs/agents.md; needs the \\[train] extra for `cma`)."""
+        try:
+            from agents.search import main as run
+        except ImportError as exc:
+            raise typer.BadParameter(f"the search needs {TRAIN_EXTRA}: {exc}", param_hint="--seeds") from None
+        try:
+            seed_list = [str(int(s)) for s in _split(seeds)]
+        except ValueError:
+            raise typer.BadParameter(f"cannot read {seeds!r}: give whole numbers, e.g. 0,1,2",
+                                     param_hint="--seeds") from None
+        argv = ["--seeds", *seed_list, "--generations", str(generations), "--val-every", str(val_every)]
+        if time_limit is not None:
+            argv += ["--time-limit", str(time_limit)]
+        if runs_dir is not None:
+            argv += ["--runs-dir", str(runs_dir)]
+        if out is not None:
+            argv += ["--out", str(out)]
+        try:
+            run(argv)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc), param_hint="option") from None
+
+    @app.command()
     def compare(agents: str = typer.Option(..., "--agents", help="NAME=sb3:RUN1|sb3:RUN2|…, "
                                            "several agents separated by ';'"),
                 controllers: str = typer.Option("passive-off,passive-on,hierarchical,clipped-optimal",
