@@ -46,6 +46,7 @@ class SB3VecEnv(VecEnv):
         cfg = self.agent_spec.env_config(training=True) if spec is not None else {}
         cfg.update(config or {})
         self.venv = MRBaseIsolationVectorEnv(num_envs, cfg, autoreset_mode=AutoresetMode.SAME_STEP)
+        self.venv.warm_normalisers()  # the uncontrolled runs of the whole pool, batched, up front
         self.interface = AgentInterface(self.agent_spec, self.venv.model, self.venv.observation_layout)
         obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.size,), np.float32)
         super().__init__(num_envs, obs_space, spaces.Box(-1.0, 1.0, (16,), np.float32))

@@ -116,3 +116,18 @@ def test_sb3_adapter_checks_and_short_ppo(tmp_path):
         obs, rew, dones, infos = venv.step_wait()
     assert dones.all() and "terminal_observation" in infos[0] and infos[0]["TimeLimit.truncated"]
     assert set(infos[0]["J"]) == {f"J{i}" for i in range(1, 10)}
+
+
+def test_warmed_normalisers_equal_the_lazy_ones():
+    """warm_normalisers() batches the uncontrolled runs; the values are those of a lazy draw."""
+    from mr_isolation_env.sim import simulation
+
+    cfg = {"records": ["Kobe", "Erzinkan", "Rinaldi"]}
+    lazy = MRBaseIsolationVectorEnv(3, cfg)
+    lazy.reset(seed=4, options={"record": ["Kobe", "Erzinkan", "Rinaldi"], "orientation": "FP-y/FN-x"})
+    simulation._PEAKS_CACHE.clear()
+    warm = MRBaseIsolationVectorEnv(3, cfg)
+    assert warm.warm_normalisers(chunk=2) == 6
+    warm.reset(seed=4, options={"record": ["Kobe", "Erzinkan", "Rinaldi"], "orientation": "FP-y/FN-x"})
+    np.testing.assert_array_equal(warm._norm, lazy._norm)
+    assert warm.warm_normalisers() == 0  # nothing left to do

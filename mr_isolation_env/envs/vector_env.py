@@ -142,6 +142,22 @@ class MRBaseIsolationVectorEnv(VectorEnv):
             s = self._scale[lane]
             self._norm[lane] = self._norm1[(r.label + str(r.source), o)] * np.array([s] * 7 + [s * s])
 
+    def warm_normalisers(self, chunk: int = 8) -> int:
+        """Simulate the uncontrolled building once for every (record, orientation) of the
+        configured pool, ``chunk`` lanes per batch, before training draws them one by one
+        (the same cached values a lazy draw computes). Returns the number of cases."""
+        cases = [(r, o) for r in self._records for o in self._orients
+                 if (r.label + str(r.source), o) not in self._norm1]
+        for i in range(0, len(cases), chunk):
+            part = cases[i:i + chunk]
+            spans = [self._ground_of(r, o) for r, o in part]
+            peaks = uncontrolled_peaks(self.building, [self._ground[off:off + n] for off, n in spans],
+                                       [(r.label, r.source, o, 1.0) for r, o in part],
+                                       n_sub=self.config["n_sub"])
+            for (r, o), pk in zip(part, peaks):
+                self._norm1[(r.label + str(r.source), o)] = normaliser(pk)
+        return len(cases)
+
     def _restart(self, lanes: np.ndarray, options: dict[str, Any]) -> None:
         """Start new episodes in ``lanes`` (bool mask): state at rest, k = 0, accumulators."""
         self._choose(lanes, options)
