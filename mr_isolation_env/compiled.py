@@ -291,8 +291,7 @@ class ParallelChooser:
             self._countdown -= self.BLOCK
             if self._current and mean > self.SLOWDOWN * self._ref:
                 self._interval = self.FIRST_INTERVAL   # the parallel mode slowed down:
-                self._countdown = 0                   # contention? probe now
-                self._not_before = 0.0
+                self._countdown = 0                   # contention? probe (within budget)
             else:
                 self._ref = 0.8 * self._ref + 0.2 * mean
             if self._countdown <= 0 and now >= self._not_before:
