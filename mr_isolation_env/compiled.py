@@ -21,11 +21,13 @@ rule:
 2. otherwise the mode whose measured wall time per loop iteration is lower: the chooser
    times every iteration of the caller's loop (kernels, Python and policy included) in
    blocks of :data:`ParallelChooser.BLOCK` iterations, compares the other mode in a
-   probe block bracketed by two blocks of the current one, and keeps the parallel mode
-   only if it is at least 10 % faster. Probes repeat with a doubling interval (256 to
-   8192 iterations) while the decision holds, and at once when the current mode slows by
-   half (a competing process started). A probe that is already slower than 1.5× the
-   current mode is cut short, so probing under contention costs a few percent at most.
+   probe block bracketed by two blocks of the current one. It starts parallel (the first
+   block is cut at 20 ms on a busy machine), leaves it on one probe where it is slower,
+   and takes it again only when it is ≥ 10 % faster in two probes in a row. Probes repeat
+   with a doubling interval (256 to 8192 iterations) while the decision holds, and soon
+   when the parallel mode slows by half (a competing process started). A probe already
+   slower than 1.5× the current mode is cut short, and lost probes are spaced to cost
+   ≤ 2 % of the wall time.
 
 Per-step parallel regions (one fork/join per control step and kernel) are cheap on idle
 cores but stall when a core is taken: every region waits for the thread the scheduler
@@ -169,10 +171,11 @@ class ParallelChooser:
     keeps it in :attr:`parallel`. ``forced``: True/False to bypass the timing (tests,
     benchmarks). The rule is in the module docstring.
 
-    The loop runs in its current mode in blocks of :attr:`BLOCK` iterations; a probe is
-    one block of the other mode between two blocks of the current one ("before",
-    "probe", "after"), compared with the mean of the two. Serial → parallel needs
-    :attr:`CONFIRM` winning probes in a row, parallel → serial one lost probe.
+    The loop starts parallel and runs in its current mode in blocks of :attr:`BLOCK`
+    iterations; a probe is one block of the other mode between two blocks of the current
+    one ("before", "probe", "after"), compared with the mean of the two. Parallel →
+    serial on one probe where parallel is slower; serial → parallel needs :attr:`CONFIRM`
+    probes in a row where parallel is :attr:`GAIN` faster.
     """
 
     #: iterations per timed block (the first of each block is not averaged: it straddles
@@ -192,6 +195,8 @@ class ParallelChooser:
     #: probes lost by a wide margin are spaced so that they cost at most this fraction
     #: of the wall time
     PROBE_BUDGET = 0.02
+    #: the first block (parallel) ends after this many seconds (a busy machine)
+    FIRST_BLOCK_S = 0.02
     #: iterations longer than this many times the current mode's time (and than 50 ms)
     #: are not the loop's own (a training update, a pause) and are not counted
     OUTLIER = 50.0
@@ -203,7 +208,7 @@ class ParallelChooser:
         self.parallel = False
         #: (iteration, mode chosen) after each decision, for diagnostics
         self.decisions: list[tuple[int, bool]] = []
-        self._current = False         # the mode the loop runs outside probes
+        self._current = True          # the mode the loop runs outside probes
         self._phase = "before"        # before → probe → after → run → before …
         self._last: float | None = None
         self._n = 0                   # iterations timed in this block
@@ -247,7 +252,8 @@ class ParallelChooser:
         if self._last is not None:
             self._record(now - self._last)
         self._last = now
-        if self._n >= self.BLOCK or self._aborted():
+        if self._n >= self.BLOCK or self._aborted() or (
+                not self.decisions and self._spent > self.FIRST_BLOCK_S):
             self._end_block(now)
         mode = (not self._current) if self._phase == "probe" else self._current
         return self._set(mode)
@@ -300,7 +306,8 @@ class ParallelChooser:
 
     def _decide(self, cur: float) -> None:
         t_par, t_ser = (self._probe, cur) if not self._current else (cur, self._probe)
-        par_wins = bool(t_par < self.GAIN * t_ser)
+        # hysteresis: parallel is left when slower, entered when GAIN faster (CONFIRM times)
+        par_wins = bool(t_par < (1.0 if self._current else self.GAIN) * t_ser)
         self._wins = self._wins + 1 if par_wins else 0
         new = par_wins and (self._current or self._wins >= self.CONFIRM)
         if new != self._current:

@@ -202,8 +202,7 @@ def test_chooser_takes_the_faster_mode(fake_clock):
     # idle: parallel twice as fast → parallel nearly always, probes of serial rare
     ch = ParallelChooser(64)
     modes = _drive(ch, lambda par, k: 1e-4 if par else 2e-4, 20_000, fake_clock)
-    assert [d for _, d in ch.decisions[:2]] == [False, True]  # confirmed by a second probe
-    assert ch.decisions[1][0] < 100 and np.mean(modes[2000:]) > 0.98
+    assert ch.decisions[0][1] is True and np.mean(modes[2000:]) > 0.98
     # contended: parallel 12× slower → serial, probes cut short: < 3 % overhead
     ch = ParallelChooser(64)
     t0 = fake_clock[0]
@@ -215,10 +214,14 @@ def test_chooser_takes_the_faster_mode(fake_clock):
     modes = _drive(ch, lambda par, k: (1e-4 if k < 5000 else 1.5e-3) if par else 2e-4,
                    10_000, fake_clock)
     assert np.mean(modes[1000:5000]) > 0.95 and np.mean(modes[6000:]) < 0.05
-    # parallel only marginally faster (< 10 %): serial
+    # parallel only marginally faster (< 10 %): kept, but not taken again from serial
     ch = ParallelChooser(64)
     modes = _drive(ch, lambda par, k: 1.9e-4 if par else 2e-4, 5000, fake_clock)
-    assert np.mean(modes[1000:]) < 0.05
+    assert np.mean(modes[1000:]) > 0.9
+    ch = ParallelChooser(64)
+    modes = _drive(ch, lambda par, k: (1.9e-4 if k > 1000 else 1e-3) if par else 2e-4, 8000,
+                   fake_clock)
+    assert np.mean(modes[2000:]) < 0.05
 
 
 def test_chooser_ignores_pauses(fake_clock):
