@@ -110,9 +110,11 @@ class AgentSpec:
     # -- the env it implies ------------------------------------------------------
     def observation_fields(self) -> tuple[str, ...]:
         """Env observation fields: the agent's, plus what its base controller and features read."""
+        from baselines.base import REQUIRED_FIELDS  # what the scripted controllers read
+
         need = list(self.observation)
         if self.base is not None or self.features:
-            need += [f for f in ("base_disp", "base_vel", "force") if f not in need]
+            need += [f for f in REQUIRED_FIELDS if f not in need]
         return tuple(need)
 
     def env_config(self, training: bool = True) -> dict[str, Any]:

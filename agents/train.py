@@ -152,7 +152,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     torch.set_num_threads(torch_threads)
     from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
-    from .vec_env import SB3VecEnv
+    from .vec_env import SB3VecEnv, TimedVecEnv
 
     cls = algorithm_class(spec.algorithm)
     hp = dict(hyperparams) if isinstance(hyperparams, dict) else \
@@ -169,7 +169,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     base = SB3VecEnv(n, spec=spec, seed=seed)
-    timer = _TimedVecEnv(base)
+    timer = TimedVecEnv(base)
     env = VecCheckNan(VecMonitor(timer), raise_exception=True)
     norm_kwargs = run.get("normalize", spec.normalize)
     if isinstance(norm_kwargs, str):
@@ -214,23 +214,3 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     env.close()
     return result
 
-
-class _TimedVecEnv:
-    """Pass-through VecEnv wrapper that adds up the seconds spent in the env's steps."""
-
-    def __new__(cls, venv):
-        from stable_baselines3.common.vec_env import VecEnvWrapper
-
-        class Timed(VecEnvWrapper):
-            seconds = 0.0
-
-            def reset(self):
-                return self.venv.reset()
-
-            def step_wait(self):
-                t = time.perf_counter()
-                res = self.venv.step_wait()
-                self.seconds += time.perf_counter() - t
-                return res
-
-        return Timed(venv)

@@ -15,12 +15,13 @@ next episode with the rest of that repeat (at most k − 1 steps of 0.005 s).
 
 from __future__ import annotations
 
+import time
 from typing import Any, Sequence
 
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
 from mr_isolation_env.criteria.indices import J_NAMES
 from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
@@ -115,3 +116,21 @@ class SB3VecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None] * self.num_envs
+
+
+class TimedVecEnv(VecEnvWrapper):
+    """Pass-through wrapper adding up the seconds spent in the wrapped env's steps
+    (``seconds``): the env's share of the training time."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        t = time.perf_counter()
+        res = self.venv.step_wait()
+        self.seconds += time.perf_counter() - t
+        return res

@@ -20,6 +20,7 @@ from ..atomic import write_text_atomic
 from ..sim.batch_runner import run_peaks_batch
 from ..criteria.indices import J_NAMES, criteria
 from ..ground_motions import ORIENTATIONS, get_record, load_suite
+from ..plant.observation import DEFAULT_FIELDS
 from ..sim.simulation import N_SUB
 
 Factory = Callable[[Any], Any]
@@ -97,9 +98,6 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
     df.attrs["footnotes"] = {r.label: r.footnote for r, _ in cases if r.footnote}
     df.attrs["structure"] = env.building.superstructure.source
     return df
-
-
-DEFAULT_FIELDS = ("base_disp", "base_vel", "force")
 
 
 def _policy_config(name: str, factory: Factory, config: Mapping[str, Any]) -> dict[str, Any]:
