@@ -75,12 +75,15 @@ def evaluation() -> Callable[[], tuple[float, float]]:
 
 
 def vector_env(n: int, steps: int) -> Callable[[], tuple[float, float]]:
-    """The native vector env, random actions (one env, reused by every run)."""
+    """The native vector env, random actions (one env per mode, reused by its runs)."""
     import gymnasium as gym
 
     import mr_isolation_env  # noqa: F401
 
     env = gym.make_vec("MRBaseIsolation-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    # the uncontrolled normalisers of every case up front: a lane's first draw of a case
+    # would otherwise compute it inside the timed steps of whichever mode meets it first
+    getattr(env, "unwrapped", env).warm_normalisers()
     env.reset(seed=0)
     acts = np.random.default_rng(0).uniform(0, 1, (steps, n, 16)).astype(np.float32)
 

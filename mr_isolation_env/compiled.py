@@ -20,14 +20,19 @@ rule:
 1. serial if fewer than :data:`PARALLEL_MIN_LANES` lanes are active, or one thread;
 2. otherwise the mode whose measured wall time per loop iteration is lower: the chooser
    times every iteration of the caller's loop (kernels, Python and policy included) in
-   blocks of :data:`ParallelChooser.BLOCK` iterations, compares the other mode in a
-   probe block bracketed by two blocks of the current one. It starts parallel (the first
-   block is cut at 20 ms on a busy machine), leaves it on one probe where it is slower,
-   and takes it again only when it is ≥ 10 % faster in two probes in a row. Probes repeat
-   with a doubling interval (256 to 8192 iterations) while the decision holds, and soon
-   when the parallel mode slows by half (a competing process started). A probe already
-   slower than 1.5× the current mode is cut short, and lost probes are spaced to cost
-   ≤ 2 % of the wall time.
+   blocks — :data:`ParallelChooser.BLOCK` iterations serial, and at least 20 ms parallel
+   (when a core is taken the parallel builds run at full speed but for stalls of whole
+   scheduler slices, which only a longer block samples) — and compares the other mode in
+   a probe block bracketed by two blocks of the current one. It starts parallel, leaves
+   it on one probe where parallel is ≥ 5 % slower than serial (its time: the faster of
+   the two blocks around the probe, so that one slow event — a lane's reset, a pause of
+   the VM — does not count), and takes it again only when it is ≥ 10 % faster in two
+   probes in a row. Probes repeat with a doubling interval (256 to 8192 iterations)
+   while the decision holds, and soon when a parallel block shows a core taken: its CPU
+   use (``time.process_time`` over wall time, ≈ 2 with two busy threads) falls below
+   half way to 1, or its time doubles. Iterations much longer than the rest and than
+   0.25 s (a training update) are not counted. A probe already slower than 1.5× the
+   current mode is cut short, and lost probes are spaced to cost ≤ 2 % of the wall time.
 
 Per-step parallel regions (one fork/join per control step and kernel) are cheap on idle
 cores but stall when a core is taken: every region waits for the thread the scheduler
@@ -171,35 +176,46 @@ class ParallelChooser:
     keeps it in :attr:`parallel`. ``forced``: True/False to bypass the timing (tests,
     benchmarks). The rule is in the module docstring.
 
-    The loop starts parallel and runs in its current mode in blocks of :attr:`BLOCK`
-    iterations; a probe is one block of the other mode between two blocks of the current
-    one ("before", "probe", "after"), compared with the mean of the two. Parallel →
-    serial on one probe where parallel is slower; serial → parallel needs :attr:`CONFIRM`
-    probes in a row where parallel is :attr:`GAIN` faster.
+    The loop runs in its current mode in timed blocks; a probe is one block of the other
+    mode between two blocks of the current one ("before", "probe", "after"), compared
+    with the mean of the two. Parallel → serial on one probe where parallel is
+    :attr:`LEAVE` × slower; serial → parallel needs :attr:`CONFIRM` probes in a row where
+    parallel is :attr:`GAIN` × faster. A parallel block lasts at least
+    :attr:`PARALLEL_BLOCK_S`: when a core is taken, the parallel builds run at full speed
+    most of the time and stall for whole scheduler slices (measured on the 2-core VM,
+    N = 16: median step 115 µs, as idle; 99th percentile 23 ms; mean 7× idle), so only
+    a block that spans several slices measures them.
     """
 
-    #: iterations per timed block (the first of each block is not averaged: it straddles
-    #: a switch and pays the threads' wake-up)
+    #: iterations of a serial block, and the fewest of a parallel one (the first of each
+    #: block is not averaged: it straddles a switch and pays the threads' wake-up)
     BLOCK = 16
+    #: a parallel block lasts at least this many seconds (see the class docstring)
+    PARALLEL_BLOCK_S = 0.02
     #: iterations between probes: first, and the cap of the doubling
     FIRST_INTERVAL = 256
     MAX_INTERVAL = 8192
-    #: the parallel mode wins only when its time is below GAIN × the serial time ...
+    #: the parallel mode is left only when its time exceeds LEAVE × the serial time ...
+    LEAVE = 1.05
+    #: ... and taken again only when its time is below GAIN × the serial time ...
     GAIN = 0.9
-    #: ... in CONFIRM probes in a row (to leave the serial mode)
+    #: ... in CONFIRM probes in a row
     CONFIRM = 2
-    #: in the parallel mode, a block slower than SLOWDOWN × its reference probes at once
-    SLOWDOWN = 1.5
-    #: a probe is cut short once it has taken ABORT × a block of the current mode
+    #: in the parallel mode, a block's CPU use over wall time, minus one, below UTIL_DROP ×
+    #: that of the parallel mode so far means a core was taken: probe at once
+    UTIL_DROP = 0.5
+    #: ... as does a block slower than SLOWDOWN × the parallel mode's reference time
+    SLOWDOWN = 2.0
+    #: a probe is cut short once its time per iteration (over at least BLOCK) exceeds
+    #: ABORT × the current mode's
     ABORT = 1.5
     #: probes lost by a wide margin are spaced so that they cost at most this fraction
     #: of the wall time
     PROBE_BUDGET = 0.02
-    #: the first block (parallel) ends after this many seconds (a busy machine)
-    FIRST_BLOCK_S = 0.02
-    #: iterations longer than this many times the current mode's time (and than 50 ms)
-    #: are not the loop's own (a training update, a pause) and are not counted
+    #: iterations longer than OUTLIER × the current mode's time and than OUTLIER_S are
+    #: not the loop's own (a training update, a pause) and are not counted
     OUTLIER = 50.0
+    OUTLIER_S = 0.25
 
     def __init__(self, n_lanes: int, forced: bool | None = None) -> None:
         self.n_lanes = int(n_lanes)
@@ -208,13 +224,19 @@ class ParallelChooser:
         self.parallel = False
         #: (iteration, mode chosen) after each decision, for diagnostics
         self.decisions: list[tuple[int, bool]] = []
+        #: iterations at which a parallel block's slowdown or CPU use started a probe
+        self.triggers: list[int] = []
         self._current = True          # the mode the loop runs outside probes
         self._phase = "before"        # before → probe → after → run → before …
         self._last: float | None = None
+        self._cpu0: float | None = None   # process CPU time at the block's start
+        self._wall0 = 0.0                 # perf_counter time at the block's start
+        self._skipped = False             # an iteration of the block was not counted
         self._n = 0                   # iterations timed in this block
         self._sum = 0.0               # their time, the block's first excluded
         self._spent = 0.0             # their time, the block's first included
         self._ref = float("nan")      # per-iteration time of the current mode
+        self._util = float("nan")     # CPU use / wall time of the parallel mode (high mark)
         self._before = float("nan")
         self._probe = float("nan")
         self._wins = 0
@@ -249,11 +271,14 @@ class ParallelChooser:
         if not self.adaptive:
             return self._set(True)
         now = time.perf_counter()
-        if self._last is not None:
+        if self._last is None:
+            self._cpu0 = None  # a block's CPU time is measured from its first timed tick
+        else:
             self._record(now - self._last)
         self._last = now
-        if self._n >= self.BLOCK or self._aborted() or (
-                not self.decisions and self._spent > self.FIRST_BLOCK_S):
+        if self._cpu0 is None:
+            self._cpu0, self._wall0, self._skipped = time.process_time(), now, False
+        if self._block_done():
             self._end_block(now)
         mode = (not self._current) if self._phase == "probe" else self._current
         return self._set(mode)
@@ -265,24 +290,38 @@ class ParallelChooser:
         self.parallel = mode
         return mode
 
+    def _block_mode(self) -> bool:
+        return (not self._current) if self._phase == "probe" else self._current
+
     def _record(self, dt: float) -> None:
         ref = self._before if self._phase == "probe" else self._ref
-        if dt > 0.05 and ref == ref and dt > self.OUTLIER * ref:
+        if dt > self.OUTLIER_S and ref == ref and dt > self.OUTLIER * ref:
+            self._skipped = True
             return  # not the loop's own time
         if self._n:
             self._sum += dt
         self._spent += dt
         self._n += 1
 
+    def _block_done(self) -> bool:
+        if self._aborted():
+            return True
+        if self._n < self.BLOCK:
+            return False
+        return not self._block_mode() or self._spent >= self.PARALLEL_BLOCK_S
+
     def _aborted(self) -> bool:
         return (self._phase == "probe" and self._before == self._before
-                and self._spent > self.ABORT * self.BLOCK * self._before)
+                and self._spent > self.ABORT * self._before * max(self._n, self.BLOCK))
 
     def _end_block(self, now: float) -> None:
         aborted = self._aborted()
         mean = self._sum / (self._n - 1) if self._n > 1 and not aborted else float("inf")
         spent, n = self._spent, self._n
-        self._n, self._sum, self._spent = 0, 0.0, 0.0
+        wall = now - self._wall0
+        util = (float("nan") if self._skipped or self._cpu0 is None or wall <= 0
+                else (time.process_time() - self._cpu0) / wall)
+        self._n, self._sum, self._spent, self._cpu0 = 0, 0.0, 0.0, None
         if self._phase == "before":
             self._before = mean
             self._phase = "probe"
@@ -292,22 +331,40 @@ class ParallelChooser:
             excess = spent - n * self._before  # what the probe cost over the current mode
             self._not_before = now + max(0.0, excess) / self.PROBE_BUDGET
         elif self._phase == "after":
-            self._decide(0.5 * (self._before + mean))
+            # the current mode's time: the mean of the two blocks around the probe; for
+            # the parallel mode the faster of them, so that one event in one block (a
+            # lane's reset, a pause of the VM) does not make it leave
+            self._decide(min(self._before, mean) if self._current
+                         else 0.5 * (self._before + mean))
         else:  # run
-            self._countdown -= self.BLOCK
-            if self._current and mean > self.SLOWDOWN * self._ref:
-                self._interval = self.FIRST_INTERVAL   # the parallel mode slowed down:
-                self._countdown = 0                   # contention? probe (within budget)
-            else:
+            self._countdown -= n
+            triggered = self._current and self._contended(mean, util)
+            if triggered:
+                self.triggers.append(self._iterations)
+                self._interval = self.FIRST_INTERVAL   # a core was taken? probe (within
+                self._countdown = 0                   # the budget), after a new block
+            elif self._current:
                 self._ref = 0.8 * self._ref + 0.2 * mean
+                if util == util:
+                    self._util = util if self._util != self._util else max(
+                        util, 0.9 * self._util + 0.1 * util)
             if self._countdown <= 0 and now >= self._not_before:
                 self._before = mean
-                self._phase = "probe"
+                self._phase = "before" if triggered else "probe"
+
+    def _contended(self, mean: float, util: float) -> bool:
+        """Whether a parallel run block looks like a core was taken: its CPU use fell
+        (threads parked behind another process) or its time rose well above the mode's."""
+        if mean > self.SLOWDOWN * self._ref:
+            return True
+        return bool(self._util > 1.2 and util == util
+                    and util - 1.0 < self.UTIL_DROP * (self._util - 1.0))
 
     def _decide(self, cur: float) -> None:
         t_par, t_ser = (self._probe, cur) if not self._current else (cur, self._probe)
-        # hysteresis: parallel is left when slower, entered when GAIN faster (CONFIRM times)
-        par_wins = bool(t_par < (1.0 if self._current else self.GAIN) * t_ser)
+        # hysteresis: parallel is left when LEAVE slower, entered when GAIN faster
+        # (CONFIRM times)
+        par_wins = bool(t_par < (self.LEAVE if self._current else self.GAIN) * t_ser)
         self._wins = self._wins + 1 if par_wins else 0
         new = par_wins and (self._current or self._wins >= self.CONFIRM)
         if new != self._current:

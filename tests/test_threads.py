@@ -180,19 +180,26 @@ def test_subprocess_worker_default_is_one_thread(monkeypatch, setting):
 
 
 def _drive(chooser: ParallelChooser, cost, n: int, clock: list[float]) -> list[bool]:
-    """Tick ``chooser`` n times on a fake clock, each iteration costing cost(parallel, k)."""
+    """Tick ``chooser`` n times on a fake clock, each iteration costing cost(parallel, k):
+    wall seconds, or (wall, CPU) seconds. Without a CPU figure the parallel mode's two
+    threads are busy all the time (CPU = 2 × wall), the serial mode's one."""
     modes = []
     for k in range(n):
         par = chooser.tick()
         modes.append(par)
-        clock[0] += cost(par, k)
+        c = cost(par, k)
+        wall, cpu = c if isinstance(c, tuple) else (c, (2.0 if par else 1.0) * c)
+        clock[0] += wall
+        clock[1] += cpu
     return modes
 
 
 @pytest.fixture
 def fake_clock(monkeypatch):
-    clock = [0.0]
+    """[wall, process CPU] seconds, read by the chooser instead of the real clocks."""
+    clock = [0.0, 0.0]
     monkeypatch.setattr(compiled.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setattr(compiled.time, "process_time", lambda: clock[1])
     monkeypatch.setattr(compiled, "use_threads", lambda n: None)
     return clock
 
@@ -243,3 +250,86 @@ def test_chooser_gating(fake_clock):
     assert all(_drive(ParallelChooser(64, forced=True), lambda p, k: 1.0 if p else 1e-4, 100, fake_clock))
     compiled.set_threads(2, adaptive=False)
     assert all(_drive(ParallelChooser(64), lambda p, k: 1.0 if p else 1e-4, 100, fake_clock))
+
+
+def _stalling(rng: np.random.Generator, fast: float, p_stall: float, stall: float):
+    """A parallel iteration next to a CPU-bound process, as measured on the 2-core VM:
+    most run at the idle speed, some wait a scheduler slice for the parked thread (while
+    the other thread spins: CPU ≈ wall)."""
+    def cost() -> tuple[float, float]:
+        if rng.random() < p_stall:
+            return stall, stall
+        return fast, 2.0 * fast
+    return cost
+
+
+def test_chooser_keeps_parallel_through_noise_and_resets(fake_clock):
+    """Idle with the noise of a shared VM (short pauses in either mode) and the slow
+    steps of lane resets: the chooser stays parallel and costs < 2 % over it."""
+    compiled.set_threads(2)
+    rng = np.random.default_rng(5)
+
+    def cost(par, k):
+        t = 1.1e-4 if par else 1.8e-4
+        if k % 997 == 500:
+            return 0.06, 0.06           # a lane's reset: 60 ms of serial work
+        if rng.random() < 0.005:
+            return t + 2e-3, t          # the VM paused the process for 2 ms
+        return t
+    ch = ParallelChooser(16)
+    t0 = fake_clock[0]
+    modes = _drive(ch, cost, 30_000, fake_clock)
+    auto = fake_clock[0] - t0
+    rng = np.random.default_rng(5)
+    compiled.set_threads(2, adaptive=False)
+    t0 = fake_clock[0]
+    _drive(ParallelChooser(16), cost, 30_000, fake_clock)
+    fixed = fake_clock[0] - t0
+    assert np.mean(modes[1000:]) > 0.97                 # the rest: serial probes
+    assert all(d for _, d in ch.decisions), ch.decisions
+    assert auto / fixed < 1.02, auto / fixed
+
+
+def test_chooser_leaves_parallel_when_its_threads_stall(fake_clock):
+    """Contention as it is: parallel iterations as fast as idle but for rare 20 ms stalls
+    (mean 4× serial). The chooser leaves within ~0.1 s of the competitor's start, stays
+    serial, and the whole run is within 1.1× of serial."""
+    compiled.set_threads(2)
+    stall = _stalling(np.random.default_rng(1), 1.1e-4, 0.02, 0.02)
+
+    def cost(par, k):
+        if not par:
+            return 1.8e-4
+        return 1.1e-4 if k < 5000 else stall()
+    ch = ParallelChooser(16)
+    t0 = fake_clock[0]
+    modes = _drive(ch, cost, 40_000, fake_clock)
+    total = fake_clock[0] - t0
+    assert np.mean(modes[1000:5000]) > 0.98
+    left = 5000 + modes[5000:].index(False)
+    assert left < 5000 + 1000, left                      # 1000 × 110 µs + stalls
+    assert np.mean(modes[left:]) < 0.05
+    serial = 5000 * 1.1e-4 + 35_000 * 1.8e-4
+    assert total / serial < 1.1, total / serial
+    # starting next to the competitor: serial from the first probe on, probes cut short
+    ch = ParallelChooser(16)
+    t0 = fake_clock[0]
+    stall = _stalling(np.random.default_rng(2), 1.1e-4, 0.02, 0.02)
+    modes = _drive(ch, lambda par, k: stall() if par else 1.8e-4, 40_000, fake_clock)
+    assert np.mean(modes[500:]) < 0.05
+    assert (fake_clock[0] - t0) / (40_000 * 1.8e-4) < 1.1
+
+
+def test_chooser_cpu_use_detects_a_taken_core(fake_clock):
+    """A taken core shows as a drop of the parallel blocks' CPU use even before their
+    time rises much: the chooser probes at once (a trigger) instead of at its interval."""
+    compiled.set_threads(2)
+    ch = ParallelChooser(16)
+    # idle for 20 000 iterations (probe interval grown to its cap), then the threads
+    # get 1.2 cores: 80 % slower (below SLOWDOWN), CPU use 1.2; serial keeps its core
+    modes = _drive(ch, lambda par, k: (1e-4 if k < 20_000 else (1.8e-4, 2.16e-4)) if par
+                   else 1.6e-4, 30_000, fake_clock)
+    assert ch.triggers and 20_000 < ch.triggers[0] < 20_000 + 400, ch.triggers
+    left = [k for k, d in ch.decisions if k > 20_000 and not d]
+    assert left and left[0] < 20_000 + 600, ch.decisions
+    assert np.mean(modes[left[0]:]) < 0.1               # the rest: probes of parallel
