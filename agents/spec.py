@@ -22,6 +22,11 @@ Action forms (``action``), the agent acting in [−1, 1]:
   the scripted controller's command (for clipped-optimal: its V_max per device).
 
 ``action_repeat`` = k holds each action for k control steps (0.005 s each).
+
+``env_extra``: further env config keys of the *training* env only, e.g. ``{"n_sub": 2}``
+(2 integration sub-steps instead of 4, within SPEC §9: the env is 1.4× faster at 256
+lanes, SB3 training ~3 % — docs/speed.md); validation and evaluation run the env at its
+defaults.
 """
 
 from __future__ import annotations

@@ -131,7 +131,10 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
              plots: Optional[Path] = typer.Option(None, "--plots", help="also write the figures of "
                                                   "El Centro (first orientation asked) to this folder"),
              intensity: float = typer.Option(1.0, "--intensity", min=1e-6),
-             suite: str = typer.Option("benchmark", "--suite")) -> None:
+             suite: str = typer.Option("benchmark", "--suite"),
+             n_sub: Optional[int] = typer.Option(None, "--n-sub", min=1, help="integration "
+                                                 "sub-steps per 0.005 s control step (default 4; "
+                                                 "2 meets SPEC §9 too: docs/speed.md)")) -> None:
     """J1–J9 tables of the baselines (thesis Tables 5.1/5.2) on a suite of records."""
     from .evaluation.harness import evaluate as run
     from .evaluation.harness import progress_total, render, render_rich, write_atomic
@@ -145,7 +148,8 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
     with _progress(total, "simulating") as bar:
         task = bar.add_task("sim", total=total)
         df = run(factories, suite=suite, orientations=orients, records_dir=records,
-                 structure=structure, intensity=intensity, progress=lambda n: bar.advance(task, n))
+                 structure=structure, intensity=intensity, progress=lambda n: bar.advance(task, n),
+                 **({} if n_sub is None else {"n_sub": n_sub}))
     if fmt == Fmt.table:
         render_rich(df)
         text = render(df, "markdown") if out else None

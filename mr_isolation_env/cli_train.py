@@ -91,6 +91,10 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
               reward_weights: Optional[str] = typer.Option(None, "--reward-weights", help="e.g. J3=1,J4=1,J5=1"),
               reward_shaping: float = typer.Option(0.0, "--reward-shaping", min=0.0),
               intensity: str = typer.Option("1.0", "--intensity", help="factor or LOW:HIGH drawn per episode"),
+              n_sub: Optional[int] = typer.Option(None, "--n-sub", min=1,
+                                                  help="integration sub-steps of the training env "
+                                                  "(default 4; 2 meets SPEC §9, docs/speed.md); "
+                                                  "validation and evaluation keep 4"),
               normalize: bool = typer.Option(True, "--normalize/--no-normalize"),
               hyperparams: Optional[Path] = typer.Option(None, "--hyperparams", help="RL Zoo YAML file"),
               eval_freq: int = typer.Option(100_000, "--eval-freq", min=1),
@@ -118,7 +122,8 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
                              residual_scale=residual_scale, action_repeat=action_repeat,
                              normalize=normalize, suites=suite_list, records=names, val_suite=val,
                              intensity=_intensity(intensity), reward=reward,
-                             reward_weights=_weights(reward_weights), reward_shaping=reward_shaping)
+                             reward_weights=_weights(reward_weights), reward_shaping=reward_shaping,
+                             env_extra={} if n_sub is None else {"n_sub": n_sub})
             from .envs.env import MRBaseIsolationEnv
 
             MRBaseIsolationEnv(spec.env_config(training=True))  # every env-side value, checked now

@@ -505,12 +505,13 @@ def test_hierarchical_J_match_independent_values(exact_env, bench_ground, name, 
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("coarse", [4, 2], ids=["n_sub 4 vs 8 (default)", "n_sub 2 vs 4"])
 @pytest.mark.parametrize("cls", [Hierarchical, ClippedOptimal])
-def test_halving_substep_changes_mean_J_below_one_percent(exact_env, bench_ground, cls):
+def test_halving_substep_changes_mean_J_below_one_percent(exact_env, bench_ground, cls, coarse):
     """SPEC §9 for the switching policies: mean over the 7 records (FP-x/FN-y) of each J."""
     grounds = [bench_ground(n, "FP-x/FN-y") for n in BENCH_NAMES]
     means = []
-    for n_sub in (4, 8):
+    for n_sub in (coarse, 2 * coarse):
         unc = simulate_batch(exact_env.building.uncontrolled(), grounds, None, n_sub=n_sub)
         pol = cls.from_env(exact_env)
         pol.reset(len(grounds))

@@ -264,3 +264,28 @@ def test_evaluate_plots_option_writes_figures(records_dir, tmp_path):
     assert names == ["J_bars.png", "desired_force_hierarchical.png", "device_forces_hierarchical.png",
                      "hysteresis_hierarchical.png", "responses_hierarchical.png"]
     assert all((tmp_path / "figs" / n).stat().st_size > 10_000 for n in names)
+
+
+def test_evaluate_n_sub_option(records_dir):
+    """``--n-sub`` reaches the simulation (same J as the library call), is named in the
+    table's footer and the JSON, and a bad value is refused naming the option."""
+    from baselines.registry import policy_factory
+    from mr_isolation_env.evaluation.harness import evaluate
+
+    args = ("evaluate", "--records", str(records_dir), "--policies", "passive-on",
+            "--orientation", "FP-x/FN-y")
+    res = invoke(*args, "--n-sub", "2", "--format", "csv")
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(io.StringIO(res.stdout))
+    lib = evaluate({"passive-on": policy_factory("passive-on")}, records_dir=records_dir,
+                   orientations=("FP-x/FN-y",), n_sub=2)
+    default = evaluate({"passive-on": policy_factory("passive-on")}, records_dir=records_dir,
+                       orientations=("FP-x/FN-y",))
+    np.testing.assert_allclose(df[J].to_numpy(), lib[J].to_numpy(), atol=5e-7)
+    assert np.abs(df[J].to_numpy() - default[J].to_numpy()).max() > 1e-6  # it did change
+    md = invoke(*args, "--n-sub", "2", "--format", "markdown").stdout
+    assert "Integration: 2 sub-step(s) per 0.005 s" in md
+    assert "Integration:" not in invoke(*args, "--format", "markdown").stdout
+    assert '"n_sub": 2' in invoke(*args, "--n-sub", "2", "--format", "json").stdout
+    bad = invoke(*args, "--n-sub", "0")
+    assert bad.exit_code == 2 and "--n-sub" in flat(bad.output)

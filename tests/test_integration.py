@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import signal
-from scipy.integrate import solve_ivp
 
 from mr_isolation_env.criteria.indices import criteria
-from mr_isolation_env.plant.damper import _kw
+from mr_isolation_env.sim.reference import device_forces, reference_constant_voltage
 from mr_isolation_env.sim.simulation import DT, simulate, uncontrolled_response
 
 from .conftest import BENCH_NAMES
@@ -27,11 +26,12 @@ def test_linear_part_agrees_with_lsim(exact_model, bench_ground):
 
 
 @pytest.mark.parametrize("v", [0.0, 1.0])
-def test_halving_substep_changes_passive_J_below_half_percent(exact_model, bench_ground, v):
+@pytest.mark.parametrize("coarse", [4, 2], ids=["n_sub 4 vs 8 (default)", "n_sub 2 vs 4 (--n-sub 2)"])
+def test_halving_substep_changes_passive_J_below_half_percent(exact_model, bench_ground, v, coarse):
     for name in BENCH_NAMES:
         g = bench_ground(name, "FP-x/FN-y")
         J = []
-        for n_sub in (4, 8):
+        for n_sub in (coarse, 2 * coarse):
             unc = uncontrolled_response(exact_model, g, n_sub=n_sub)
             h = simulate(exact_model, g, lambda obs: np.full(16, v), n_sub=n_sub)
             J.append(np.array(list(criteria(h, unc).values())))
@@ -39,48 +39,24 @@ def test_halving_substep_changes_passive_J_below_half_percent(exact_model, bench
         assert rel.max() < 0.005, (name, v, rel.round(5))
 
 
-def _reference_passive_on(model, g, t_end):
-    """solve_ivp (DOP853, rtol 1e-9) of the 54 states + 16 w + 16 voltages, SPEC §9."""
-    A, Bg, Bf = model.continuous
-    P = model.P
-    p = model.damper.values
-    eta = model.damper.eta
-    t_g = np.arange(len(g)) * DT
-
-    def params(u):
-        kxd = p[1] + p[2] * u
-        n = p[3] + p[4] * np.exp(-p[5] * u)
-        rho = p[6] + p[7] * np.exp(-p[8] * u)
-        sig = p[9] + p[10] * np.exp(-p[11] * u)
-        kw = np.array([_kw(float(x), p) for x in u])
-        return kxd, n, rho, sig, kw
-
-    def rhs(t, x):
-        z, w, u = x[:54], x[54:70], x[70:86]
-        d, dv = P @ z[24:27], P @ z[51:54]
-        kxd, n, rho, sig, kw = params(u)
-        r = p[0] * d + kxd * dv + kw * w
-        ag = np.array([np.interp(t, t_g, g[:, 0]), np.interp(t, t_g, g[:, 1])])
-        dz = A @ z + Bg @ ag + Bf @ (-P.T @ r)
-        aw = np.abs(w)
-        dw = rho * (dv - sig * np.abs(dv) * aw ** (n - 1) * w + (sig - 1) * dv * aw**n)
-        du = -eta * (u - 1.0)
-        return np.concatenate([dz, dw, du])
-
-    t_eval = np.arange(0, t_end + DT / 2, DT)
-    sol = solve_ivp(rhs, (0, t_eval[-1]), np.zeros(86), method="DOP853", t_eval=t_eval,
-                    rtol=1e-9, atol=1e-11, max_step=DT)
-    return sol
-
-
-def test_reference_solution_passive_on(exact_model, bench_ground):
-    """Sub-stepped scheme vs solve_ivp on El Centro (first 12 s: the strong motion)."""
+@pytest.fixture(scope="module")
+def el_centro_reference(exact_model, bench_ground):
+    """El Centro FP-y/FN-x, first 12 s (the strong motion), and its solve_ivp solution."""
     g = bench_ground("El Centro", "FP-y/FN-x")
     n = int(12.0 / DT) + 1
     g = np.ascontiguousarray(g[:n])
-    h = simulate(exact_model, g, lambda obs: np.ones(16))
-    sol = _reference_passive_on(exact_model, g, (n - 1) * DT)
+    sol = reference_constant_voltage(exact_model, g, (n - 1) * DT)
     assert sol.success
+    return g, sol
+
+
+#: error of the sub-stepped scheme against the reference, measured (force history, % of
+#: its peak): n_sub 8: 0.011, 4: 0.059, 2: 0.27, 1: 0.80 — second order
+@pytest.mark.parametrize("n_sub", [4, 2])
+def test_reference_solution_passive_on(exact_model, el_centro_reference, n_sub):
+    """Sub-stepped scheme vs solve_ivp: the default and the coarser documented option."""
+    g, sol = el_centro_reference
+    h = simulate(exact_model, g, lambda obs: np.ones(16), n_sub=n_sub)
     base_ref = sol.y[24:27].T
     base = h["base"][:, :3]
     # peak base displacement and its history within 1 %
@@ -88,11 +64,7 @@ def test_reference_solution_passive_on(exact_model, bench_ground):
     err = np.abs(base - base_ref)[:, :2].max() / np.abs(base_ref[:, :2]).max()
     assert err < 0.01, err
     # device resisting forces from the reference states
-    P, p = exact_model.P, exact_model.damper.values
-    d, dv = P @ sol.y[24:27], P @ sol.y[51:54]
-    w, u = sol.y[54:70], sol.y[70:86]
-    kw = np.vectorize(lambda x: _kw(float(x), p))(u)
-    r_ref = p[0] * d + (p[1] + p[2] * u) * dv + kw * w
+    r_ref = device_forces(exact_model, sol.y)
     f = -h["force"].T
     assert np.abs(f).max() == pytest.approx(np.abs(r_ref).max(), rel=0.01)
     assert np.abs(f - r_ref).max() / np.abs(r_ref).max() < 0.01

@@ -184,6 +184,27 @@ def test_train_cli_runs_and_help_names_the_extra(tmp_path):
     assert "env steps/s" in res.output and (tmp_path / "r" / "model.zip").is_file()
 
 
+def test_train_n_sub_is_a_training_only_setting(tmp_path):
+    """``--n-sub 2`` integrates the training env with 2 sub-steps, is kept in agent.json,
+    and the loaded agent is evaluated on the default plant (4 sub-steps)."""
+    from typer.testing import CliRunner
+
+    from mr_isolation_env.cli import app
+
+    res = CliRunner().invoke(app, ["train", "--timesteps", "128", "--n-envs", "2", "--no-progress",
+                                   "--suites", "out-of-sample-val", "--record-names", SHORT,
+                                   "--val-suite", "none", "--out", str(tmp_path / "r"), "--n-sub", "2",
+                                   "--hyperparams", str(_yaml(tmp_path))])
+    assert res.exit_code == 0, res.output
+    spec = AgentSpec.from_dict(json.loads((tmp_path / "r" / "agent.json").read_text())["spec"])
+    assert spec.env_extra == {"n_sub": 2}
+    assert MRBaseIsolationEnv(spec.env_config(training=True)).simulator.n_sub == 2
+    assert "n_sub" not in spec.env_config(training=False)
+    assert "n_sub" not in sb3_factory(tmp_path / "r").env_config
+    bad = CliRunner().invoke(app, ["train", "--timesteps", "10", "--out", str(tmp_path / "b"), "--n-sub", "0"])
+    assert bad.exit_code == 2 and "--n-sub" in " ".join(bad.output.split()).replace("│", "")
+
+
 def _yaml(tmp_path):
     path = tmp_path / "ppo.yml"
     path.write_text("MRBaseIsolation-v0:\n  n_steps: 128\n  batch_size: 128\n  n_epochs: 1\n"

@@ -97,6 +97,7 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
     df = pd.DataFrame(rows, columns=[*COLUMNS, "label"])
     df.attrs["footnotes"] = {r.label: r.footnote for r, _ in cases if r.footnote}
     df.attrs["structure"] = env.building.superstructure.source
+    df.attrs["n_sub"] = int(n_sub)
     return df
 
 
@@ -190,6 +191,10 @@ def _footnote_lines(df: pd.DataFrame) -> list[str]:
              for lab, note in df.attrs.get("footnotes", {}).items()]
     lines.append("Values above 1 (worse than the uncontrolled building) in bold; "
                  f"structure: {df.attrs.get('structure', '?')}.")
+    n_sub = df.attrs.get("n_sub", N_SUB)
+    if n_sub != N_SUB:
+        lines.append(f"Integration: {n_sub} sub-step(s) per 0.005 s (default {N_SUB}; SPEC §1.4, "
+                     "docs/speed.md).")
     return lines
 
 
@@ -226,7 +231,8 @@ def render(df: pd.DataFrame, fmt: str) -> str:
     if fmt == "json":
         return json.dumps({"rows": json.loads(df[cols].to_json(orient="records")),
                            "footnotes": df.attrs.get("footnotes", {}),
-                           "structure": df.attrs.get("structure")}, indent=1)
+                           "structure": df.attrs.get("structure"),
+                           "n_sub": df.attrs.get("n_sub", N_SUB)}, indent=1)
     if fmt == "markdown":
         return render_markdown(df)
     raise ValueError(f"unknown format {fmt!r}; valid: table, csv, json, markdown")
