@@ -23,11 +23,13 @@ rule:
    blocks — :data:`ParallelChooser.BLOCK` iterations serial, and at least 20 ms parallel
    (when a core is taken the parallel builds run at full speed but for stalls of whole
    scheduler slices, which only a longer block samples) — and compares the other mode in
-   a probe block bracketed by two blocks of the current one. It starts parallel, leaves
-   it on one probe where parallel is ≥ 5 % slower than serial (its time: the faster of
-   the two blocks around the probe, so that one slow event — a lane's reset, a pause of
-   the VM — does not count), and takes it again only when it is ≥ 10 % faster in two
-   probes in a row. Probes repeat with a doubling interval (256 to 8192 iterations)
+   a probe block bracketed by two blocks of the current one. It starts parallel (serial
+   if another chooser of the process went serial for a taken core in the last 10 s),
+   leaves it on one probe where parallel is ≥ 5 % slower than serial (its time: the
+   faster of the two blocks around the probe, so that one slow event — a lane's reset,
+   a pause of the VM — does not count; where only their mean is slower, it probes again
+   at once and leaves if that repeats), and takes it again only when it is ≥ 10 % faster
+   in two probes in a row. Probes repeat with a doubling interval (256 to 8192 iterations)
    while the decision holds, and soon when a parallel block shows a core taken: its CPU
    use (``time.process_time`` over wall time, ≈ 2 with two busy threads) falls below
    half way to 1, or its time doubles. Iterations much longer than the rest and than
@@ -64,6 +66,7 @@ THREADS_ENV = "MR_ISOLATION_THREADS"
 
 _threads: int | None = None      # resolved thread count (None: not yet read)
 _adaptive: bool = True           # False: always parallel when allowed (the pre-#11 rule)
+_taken_at: float = float("-inf")  # perf_counter time a chooser last saw a core taken
 
 
 def renamed(f: Callable, name: str) -> Callable:
@@ -206,9 +209,10 @@ class ParallelChooser:
     UTIL_DROP = 0.5
     #: ... as does a block slower than SLOWDOWN × the parallel mode's reference time
     SLOWDOWN = 2.0
-    #: a probe is cut short once its time per iteration (over at least BLOCK) exceeds
-    #: ABORT × the current mode's
+    #: a probe is cut short once its time per iteration (over at least ABORT_MIN
+    #: iterations) exceeds ABORT × the current mode's
     ABORT = 1.5
+    ABORT_MIN = 4
     #: probes lost by a wide margin are spaced so that they cost at most this fraction
     #: of the wall time
     PROBE_BUDGET = 0.02
@@ -216,6 +220,9 @@ class ParallelChooser:
     #: not the loop's own (a training update, a pause) and are not counted
     OUTLIER = 50.0
     OUTLIER_S = 0.25
+    #: a chooser created within this many seconds of another's going serial for a taken
+    #: core (its parallel blocks' CPU use) starts serial
+    MEMORY_S = 10.0
 
     def __init__(self, n_lanes: int, forced: bool | None = None) -> None:
         self.n_lanes = int(n_lanes)
@@ -240,10 +247,16 @@ class ParallelChooser:
         self._before = float("nan")
         self._probe = float("nan")
         self._wins = 0
+        self._doubts = 0              # probes in a row that parallel won only on its faster block
         self._countdown = 0
         self._not_before = 0.0        # perf_counter time before which no probe starts
         self._interval = self.FIRST_INTERVAL
         self._iterations = 0
+        self._before_util = self._probe_util = float("nan")
+        if time.perf_counter() - _taken_at < self.MEMORY_S:
+            # another chooser of this process went serial for a taken core moments ago:
+            # start serial, probe parallel after the first interval
+            self._current, self._phase, self._countdown = False, "run", self.FIRST_INTERVAL
 
     @property
     def threads(self) -> int:
@@ -312,7 +325,7 @@ class ParallelChooser:
 
     def _aborted(self) -> bool:
         return (self._phase == "probe" and self._before == self._before
-                and self._spent > self.ABORT * self._before * max(self._n, self.BLOCK))
+                and self._spent > self.ABORT * self._before * max(self._n, self.ABORT_MIN))
 
     def _end_block(self, now: float) -> None:
         aborted = self._aborted()
@@ -323,19 +336,28 @@ class ParallelChooser:
                 else (time.process_time() - self._cpu0) / wall)
         self._n, self._sum, self._spent, self._cpu0 = 0, 0.0, 0.0, None
         if self._phase == "before":
-            self._before = mean
+            self._before, self._before_util = mean, util
             self._phase = "probe"
         elif self._phase == "probe":
-            self._probe = mean
+            self._probe, self._probe_util = mean, util
             self._phase = "after"
             excess = spent - n * self._before  # what the probe cost over the current mode
             self._not_before = now + max(0.0, excess) / self.PROBE_BUDGET
         elif self._phase == "after":
             # the current mode's time: the mean of the two blocks around the probe; for
             # the parallel mode the faster of them, so that one event in one block (a
-            # lane's reset, a pause of the VM) does not make it leave
-            self._decide(min(self._before, mean) if self._current
-                         else 0.5 * (self._before + mean))
+            # lane's reset, a pause of the VM) does not make it leave — where only their
+            # mean loses, it probes again at once and leaves if that happens twice
+            mid = 0.5 * (self._before + mean)
+            if self._current:
+                taken = self._taken(self._before_util) or self._taken(util)
+                self._decide(min(self._before, mean), doubt=bool(mid > self.LEAVE * self._probe))
+            else:
+                taken = self._taken(self._probe_util)
+                self._decide(mid)
+            if taken and not self._current:   # serial because a core is taken: tell the
+                global _taken_at               # choosers that start soon
+                _taken_at = now
         else:  # run
             self._countdown -= n
             triggered = self._current and self._contended(mean, util)
@@ -349,28 +371,37 @@ class ParallelChooser:
                     self._util = util if self._util != self._util else max(
                         util, 0.9 * self._util + 0.1 * util)
             if self._countdown <= 0 and now >= self._not_before:
-                self._before = mean
+                self._before, self._before_util = mean, util
                 self._phase = "before" if triggered else "probe"
+
+    def _taken(self, util: float) -> bool:
+        """Whether a parallel block's CPU use says a core was taken (see UTIL_DROP; before
+        any run block, against the thread count: all threads busy)."""
+        top = self._util if self._util == self._util else float(self.threads)
+        return bool(util == util and top > 1.2 and util - 1.0 < self.UTIL_DROP * (top - 1.0))
 
     def _contended(self, mean: float, util: float) -> bool:
         """Whether a parallel run block looks like a core was taken: its CPU use fell
         (threads parked behind another process) or its time rose well above the mode's."""
         if mean > self.SLOWDOWN * self._ref:
             return True
-        return bool(self._util > 1.2 and util == util
-                    and util - 1.0 < self.UTIL_DROP * (self._util - 1.0))
+        return self._util == self._util and self._taken(util)
 
-    def _decide(self, cur: float) -> None:
+    def _decide(self, cur: float, doubt: bool = False) -> None:
         t_par, t_ser = (self._probe, cur) if not self._current else (cur, self._probe)
         # hysteresis: parallel is left when LEAVE slower, entered when GAIN faster
         # (CONFIRM times)
         par_wins = bool(t_par < (self.LEAVE if self._current else self.GAIN) * t_ser)
+        doubted = self._current and par_wins and doubt
+        self._doubts = self._doubts + 1 if doubted else 0
+        if self._doubts >= self.CONFIRM:   # the parallel mode lost twice on its mean time
+            par_wins, self._doubts = False, 0
         self._wins = self._wins + 1 if par_wins else 0
         new = par_wins and (self._current or self._wins >= self.CONFIRM)
         if new != self._current:
             self._interval = self.FIRST_INTERVAL
             self._ref = self._probe
-        elif par_wins and not self._current:   # a first win: confirm at once
+        elif (par_wins and not self._current) or self._doubts:   # confirm at once
             self._interval = 0
             self._ref = cur
         else:

@@ -201,6 +201,7 @@ def fake_clock(monkeypatch):
     monkeypatch.setattr(compiled.time, "perf_counter", lambda: clock[0])
     monkeypatch.setattr(compiled.time, "process_time", lambda: clock[1])
     monkeypatch.setattr(compiled, "use_threads", lambda n: None)
+    monkeypatch.setattr(compiled, "_taken_at", float("-inf"))
     return clock
 
 
@@ -333,3 +334,27 @@ def test_chooser_cpu_use_detects_a_taken_core(fake_clock):
     left = [k for k, d in ch.decisions if k > 20_000 and not d]
     assert left and left[0] < 20_000 + 600, ch.decisions
     assert np.mean(modes[left[0]:]) < 0.1               # the rest: probes of parallel
+
+
+def test_new_choosers_remember_a_taken_core(fake_clock):
+    """A chooser that went serial because its threads stalled (CPU use) makes the choosers
+    created in the next MEMORY_S start serial; one that went serial only because serial
+    was faster (threads busy) does not."""
+    compiled.set_threads(2)
+    stall = _stalling(np.random.default_rng(3), 1.1e-4, 0.02, 0.02)
+    first = ParallelChooser(16)
+    _drive(first, lambda par, k: stall() if par else 1.8e-4, 3000, fake_clock)
+    assert not first._current and compiled._taken_at > float("-inf")
+    soon = ParallelChooser(16)
+    modes = _drive(soon, lambda par, k: stall() if par else 1.8e-4, 3000, fake_clock)
+    assert not any(modes[:ParallelChooser.FIRST_INTERVAL]) and np.mean(modes) < 0.05
+    # idle again, later: a new chooser starts parallel; and serial-is-faster leaves no trace
+    fake_clock[0] += ParallelChooser.MEMORY_S + 1.0
+    monkey_taken = compiled._taken_at
+    later = ParallelChooser(16)
+    modes = _drive(later, lambda par, k: 1e-4 if par else 1.8e-4, 3000, fake_clock)
+    assert modes[1] and np.mean(modes) > 0.95
+    small = ParallelChooser(8)
+    _drive(small, lambda par, k: 2e-4 if par else 1e-4, 3000, fake_clock)
+    assert not small._current and compiled._taken_at == monkey_taken
+    assert _drive(ParallelChooser(16), lambda par, k: 1e-4 if par else 1.8e-4, 2, fake_clock)[1]
