@@ -181,8 +181,9 @@ class ParallelChooser:
 
     The loop runs in its current mode in timed blocks; a probe is one block of the other
     mode between two blocks of the current one ("before", "probe", "after"), compared
-    with the mean of the two. Parallel → serial on one probe where parallel is
-    :attr:`LEAVE` × slower; serial → parallel needs :attr:`CONFIRM` probes in a row where
+    with their mean — for the parallel mode with the faster of the two, probing again at
+    once where only the mean loses. Parallel → serial on one probe where parallel is
+    :attr:`LEAVE` × slower (or on :attr:`CONFIRM` such doubtful probes in a row); serial → parallel needs :attr:`CONFIRM` probes in a row where
     parallel is :attr:`GAIN` × faster. A parallel block lasts at least
     :attr:`PARALLEL_BLOCK_S`: when a core is taken, the parallel builds run at full speed
     most of the time and stall for whole scheduler slices (measured on the 2-core VM,
