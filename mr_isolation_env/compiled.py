@@ -294,7 +294,7 @@ class ParallelChooser:
             self._cpu0, self._wall0, self._skipped = time.process_time(), now, False
         if self._block_done():
             self._end_block(now)
-        mode = (not self._current) if self._phase == "probe" else self._current
+        mode = self._block_mode()
         return self._set(mode)
 
     # -- internals ------------------------------------------------------------
