@@ -104,12 +104,16 @@ class AgentPolicy:
         e = env.unwrapped if hasattr(env, "unwrapped") else env
         self.spec, self.model, self.name = spec, model, name
         self.torch_threads = torch_threads
-        self.interface = AgentInterface(spec, e.model, e.observation_layout)
+        self.interface = AgentInterface(spec, e.model, e.observation_layout, env=e, resolve=policy_factory)
         want = tuple(model.observation_space.shape)
         if want != (self.interface.size,):
             raise ValueError(f"{name}: the model expects observations of shape {want}, its spec "
                              f"gives {(self.interface.size,)} (fields {self.interface.agent_layout_fields}, "
                              f"frame_stack={spec.frame_stack})")
+        acts = tuple(getattr(model.action_space, "shape", ()) or ())
+        if acts != (self.interface.action_size,):
+            raise ValueError(f"{name}: the model acts in {acts}, its action form "
+                             f"{spec.action!r} in {(self.interface.action_size,)}")
         for key in ("sensor_noise", "measurement_delay"):
             have = e.config.get(key)
             if have != getattr(spec, key):
@@ -121,7 +125,7 @@ class AgentPolicy:
 
     def reset(self, n_lanes: int = 1) -> None:
         self.interface.reset(n_lanes)
-        self._held = np.zeros((n_lanes, 16))
+        self._held = np.zeros((n_lanes, self.interface.action_size))
         self._k = 0
         self._state = None
         self._start = np.ones(n_lanes, dtype=bool)
@@ -154,10 +158,17 @@ class AgentPolicy:
             finally:
                 if threads != self.torch_threads:
                     torch.set_num_threads(threads)
-            self._held = np.asarray(a, dtype=float).reshape(-1, 16)
+            self._held = self.interface.smooth(a)
         self._k += 1
         v = self.interface.commands(self._held)
         return v[0] if single else v
+
+    def reset_lanes(self, lanes: np.ndarray) -> None:
+        """New episodes in the lanes of the bool mask ``lanes`` (as a base of another agent's
+        action form): their history, filter and estimators restart; a recurrent state too.
+        The action-repeat phase is shared by all lanes."""
+        self.interface._clear(np.asarray(lanes, dtype=bool))
+        self._start[np.asarray(lanes, dtype=bool)] = True
 
     __call__ = act
 
@@ -240,7 +251,12 @@ def load_run(path: str | Path, allow_pickle: bool | None = None) -> tuple[Any, A
 def convert_pickled_run(folder: str | Path) -> list[Path]:
     """Write the ``.npz`` of every pickled normaliser of a run you trust (its
     ``*vecnormalize*.pkl``, checkpoints included); returns the files written. The pickles
-    stay (delete them once the run loads without ``allow_pickle``)."""
+    stay (delete them once the run loads without ``allow_pickle``). An RL Zoo run folder:
+    :func:`agents.zoo_runs.convert_zoo_run`."""
+    from . import zoo_runs
+
+    if zoo_runs.is_zoo_path(folder):
+        return zoo_runs.convert_zoo_run(folder)
     folder = Path(folder)
     written = []
     for pkl in sorted([*folder.glob("*vecnormalize*.pkl"), *folder.glob("checkpoints/*vecnormalize*.pkl")]):
@@ -256,7 +272,12 @@ def convert_pickled_run(folder: str | Path) -> list[Path]:
 
 def sb3_factory(path: str | Path, name: str | None = None) -> Callable[[Any], AgentPolicy]:
     """The factory behind ``sb3:PATH``: ``factory(env) -> AgentPolicy``, with
-    ``factory.env_config`` (what the agent needs of the evaluation env)."""
+    ``factory.env_config`` (what the agent needs of the evaluation env). An RL Zoo run
+    folder (or a zip in it) loads through :func:`agents.zoo_runs.zoo_factory`."""
+    from . import zoo_runs
+
+    if zoo_runs.is_zoo_path(path):
+        return zoo_runs.zoo_factory(path, name=name)
     model, spec, normalizer, _ = load_run(path)
     label = name or f"sb3:{path}"
 
@@ -328,6 +349,20 @@ def agent_factory(name: str) -> Callable[[Any], Any]:
         factory.env_config = dict(data.get("env_config") or {})
         return factory
     raise ValueError(f"{path}: unknown agent kind {kind!r} (expected 'sb3' or 'structured')")
+
+
+def policy_factory(name: str) -> Callable[[Any], Any]:
+    """Any policy name but ``rllib:RUN`` (scripted, ``sb3:``, ``agent:``, form names over
+    them; the grammar of :mod:`mr_isolation_env.policy_names`): the bases of action forms."""
+    from baselines.forms import form_factory, is_form_name
+    from baselines.registry import policy_factory as scripted
+
+    if is_form_name(name):
+        return form_factory(name, policy_factory)
+    prefix, sep, arg = name.partition(":") if isinstance(name, str) else ("", "", "")
+    if sep and prefix in ("sb3", "agent") and arg:
+        return factory(prefix, arg)
+    return scripted(name)
 
 
 def factory(prefix: str, arg: str) -> Callable[[Any], Any]:

@@ -159,11 +159,21 @@ def _box_shape(entry: Any, key: str, source: str) -> tuple[int, ...]:
     return tuple(shape)
 
 
+def _action_size(meta: dict[str, Any]) -> int:
+    """The action size of the run's spec (its action form, agents.spec); 16 without one."""
+    from .spec import AgentSpec
+
+    try:
+        return AgentSpec.from_dict(meta["spec"]).action_size
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return 16
+
+
 def replacements(cls: type, data: dict[str, Any], meta: dict[str, Any], source: str) -> dict[str, Any]:
     """``custom_objects`` replacing every ``:serialized:`` entry of a model zip's ``data``."""
     from gymnasium import spaces
 
-    from .vec_env import OBS_BOUND
+    from mr_isolation_env.plant.observation import OBS_BOUND
     from .zoo import kwargs_expression
 
     hp = meta.get("hyperparams") if isinstance(meta.get("hyperparams"), dict) else {}
@@ -181,10 +191,10 @@ def replacements(cls: type, data: dict[str, Any], meta: dict[str, Any], source: 
         elif key == "observation_space":
             out[key] = spaces.Box(-OBS_BOUND, OBS_BOUND, _box_shape(entry, key, source), np.float32)
         elif key == "action_space":
-            shape = _box_shape(entry, key, source)
-            if shape != (16,):
-                raise ValueError(f"{source}: the model acts in {shape}, an agent here acts in (16,)")
-            out[key] = spaces.Box(-1.0, 1.0, (16,), np.float32)
+            shape, want = _box_shape(entry, key, source), (_action_size(meta),)
+            if shape != want:
+                raise ValueError(f"{source}: the model acts in {shape}, its agent.json's action form in {want}")
+            out[key] = spaces.Box(-1.0, 1.0, want, np.float32)
         elif key in ("learning_rate", "lr_schedule"):
             out[key] = _schedule_value(hp.get("learning_rate"), 3e-4)
         elif key in ("clip_range", "clip_range_vf"):
@@ -205,8 +215,11 @@ def replacements(cls: type, data: dict[str, Any], meta: dict[str, Any], source: 
     return out
 
 
-def load_model(cls: type, path: Path, meta: dict[str, Any], device: str = "cpu") -> Any:
-    """An SB3 model from its zip without unpickling anything (see module docstring)."""
+def load_model(cls: type, path: Path, meta: dict[str, Any], device: str = "cpu",
+               overrides: dict[str, Any] | None = None) -> Any:
+    """An SB3 model from its zip without unpickling anything (see module docstring).
+    ``overrides``: further ``custom_objects`` (an RL Zoo run's action space, e.g.
+    ``Box(0, 1, (16,))``, :mod:`agents.zoo_runs`), applied after the replacements."""
     import stable_baselines3
 
     version = tuple(int(p) for p in stable_baselines3.__version__.split(".")[:2] if p.isdigit())
@@ -229,7 +242,7 @@ def load_model(cls: type, path: Path, meta: dict[str, Any], device: str = "cpu")
     shadow = sorted(k for k in data if callable(getattr(cls, str(k), None)))
     if shadow:  # SB3 sets every data entry as an attribute of the model
         raise ValueError(f"{path}: its 'data' entry would replace {cls.__name__} methods {shadow}")
-    custom = replacements(cls, data, meta, str(path))
+    custom = replacements(cls, data, meta, str(path)) | dict(overrides or {})
     try:
         model = cls.load(io.BytesIO(blob), device=device, custom_objects=custom)
     except Exception as exc:  # noqa: BLE001 - SB3/torch raise many types for a bad zip

@@ -7,11 +7,18 @@ benchmark.
   ``x0``); start ``x0`` = the hierarchical controller (θ_hier = 1, others 0) unless given.
 * **Objective** (lower is better), on a set of (record, orientation) cases:
 
-      r_k = mean_cases J_k / t_k,  k ∈ {3, 4, 5},  t = (0.55, 0.85, 0.90)
-      f(θ) = max_k r_k + λ · mean_k r_k,  λ = 0.5                            (O1)
+      r_k = mean_cases J_k / t_k,  k ∈ {3, 4, 5}
+      f(θ) = max_k r_k + λ · mean_k r_k,  λ = 0.5
 
-  the issue's three targets as a minimax (the largest overshoot counts) plus a smooth
-  mean that keeps the search moving when one target dominates.
+  a minimax (the largest ratio counts) plus a smooth mean that keeps the search moving
+  when one index dominates. The references t_k (``objective``):
+
+  - ``"classical"`` (the default, O2): t_k = min over {hierarchical, clipped-optimal} of
+    that controller's mean J_k *on the same cases* (the generation's minibatch, the
+    validation set), so f < 1.5 means every one of J3, J4, J5 is below both classical
+    controllers there — the moonshot of issue #18 — with no fixed number in it;
+  - ``"targets"`` (O1, issue #13, the shipped ``agent:cmaes``): the fixed targets
+    t = (0.55, 0.85, 0.90).
 * **Per generation** — ``batch_records`` records drawn from ``train_suite`` (both
   orientations each, the same draw for every member) and the whole population run as
   one compiled batch (member-major lanes, :meth:`StructuredPolicy.population`).
@@ -49,8 +56,14 @@ from .structured import FEATURES, OBSERVATION_FIELDS, StructuredPolicy, default_
 
 #: targets of (O1): mean J3, J4, J5 (issue #13)
 TARGETS: dict[str, float] = {"J3": 0.55, "J4": 0.85, "J5": 0.90}
-#: weight λ of the mean in (O1)
+#: weight λ of the mean in (O1) and (O2)
 MEAN_WEIGHT = 0.5
+#: the objectives' references (module docstring)
+OBJECTIVES = ("classical", "targets")
+#: the controllers whose per-index best is the reference of (O2)
+CLASSICAL = ("hierarchical", "clipped-optimal")
+#: the indices the objectives score
+SCORED = ("J3", "J4", "J5")
 ORIENTATIONS2 = ("FP-x/FN-y", "FP-y/FN-x")
 POLICY_PATH = "agents.structured:StructuredPolicy"
 #: training records are cut at 60 s (the two longer ones, Imperial Valley / Delta 100 s and
@@ -66,6 +79,13 @@ def objective(J: Mapping[str, float] | np.ndarray, targets: Mapping[str, float] 
         J = dict(zip(J_NAMES, np.atleast_2d(J).mean(axis=0)))
     r = np.array([J[k] / t for k, t in targets.items()])
     return float(r.max() + mean_weight * r.mean())
+
+
+def classical_targets(reference: np.ndarray) -> dict[str, float]:
+    """(O2)'s references from the classical controllers' J (P, cases, 9) on the scored
+    cases: per index the lowest of the controllers' case means."""
+    means = np.asarray(reference).mean(axis=1)  # (P, 9)
+    return {k: float(means[:, J_NAMES.index(k)].min()) for k in SCORED}
 
 
 class CaseSet:
@@ -94,6 +114,25 @@ class CaseSet:
 
     def __len__(self) -> int:
         return len(self.cases)
+
+    def reference(self, idx: Sequence[int] | None = None) -> np.ndarray:
+        """J1–J9 (len(CLASSICAL), len(idx), 9) of the classical controllers (default
+        settings, nominal plant) on cases ``idx``; computed once for every case, cached."""
+        if getattr(self, "_reference", None) is None:
+            from baselines.registry import policy_factory
+
+            out = np.empty((len(CLASSICAL), len(self.cases), len(J_NAMES)))
+            for p, name in enumerate(CLASSICAL):
+                policy = policy_factory(name)(self.env)
+                policy.reset(len(self.cases))
+                peaks = run_peaks_batch(self.env.building, self.grounds, policy.act,
+                                        sensors=self.env.sensors, rng=self.env.np_random)
+                for c, (h, u) in enumerate(zip(peaks, self.unc)):
+                    Jd = criteria(h, u)
+                    out[p, c] = [Jd[k] for k in J_NAMES]
+            self._reference = out
+        idx = list(range(len(self.cases))) if idx is None else list(idx)
+        return self._reference[:, idx]
 
     def indices(self, record_names: Sequence[str]) -> list[int]:
         """Case indices of the given records (every orientation)."""
@@ -142,7 +181,7 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
            out: str | Path | None = None, command: str | None = None,
            log: Callable[[str], None] | None = print,
            randomise: str | Mapping[str, Any] | None = None, train_draws: int = 1,
-           val_draws: int = 3) -> dict[str, Any]:
+           val_draws: int = 3, objective_form: str = "classical") -> dict[str, Any]:
     """CMA-ES on (O1) over ``features``; returns (and writes to ``out``) the result JSON.
 
     ``seed``: CMA-ES and minibatch seed; ``generations``: at most this many generations
@@ -154,10 +193,14 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
     always use whole records). ``randomise``: a plant-uncertainty preset or dict
     (docs/robustness.md): each generation runs the population on ``train_draws`` new
     plant draws (the same for every member), and validation on ``val_draws`` fixed draws
-    (drawn once from ``seed + 10_000``); (O1) is then taken over draws × cases.
+    (drawn once from ``seed + 10_000``); the objective is then taken over draws × cases.
+    ``objective_form``: ``"classical"`` (O2, references: the classical controllers on the
+    same cases, nominal plant) or ``"targets"`` (O1, the fixed targets).
     """
     import cma
 
+    if objective_form not in OBJECTIVES:
+        raise ValueError(f"objective_form: {objective_form!r} is not one of {', '.join(OBJECTIVES)}")
     feats = list(features)
     bad = [f for f in feats if f not in FEATURES]
     if bad or not feats:
@@ -195,6 +238,11 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
     def run_on(cases: CaseSet, thetas, idx, plants):
         return np.concatenate([cases.run(thetas, base, idx, plant=p) for p in plants], axis=1)
 
+    def targets_of(cases: CaseSet, idx) -> dict[str, float]:
+        if objective_form == "targets":
+            return TARGETS
+        return classical_targets(cases.reference(idx))
+
     n_rec = len(train.record_names)
     k = n_rec if batch_records <= 0 or batch_records >= n_rec else int(batch_records)
     opts = {"seed": int(seed) + 1, "popsize": int(popsize), "verbose": -9,
@@ -209,7 +257,7 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
         theta = full(np.asarray(es.mean))
         Jv = run_on(val, theta[None], None, val_plants)[0]
         val_evaluations += len(val) * len(val_plants)
-        s = objective(Jv)
+        s = objective(Jv, val_targets)
         curve.append([evaluations, s])
         say(f"gen {gen:3d}  evals {evaluations:6d}  val {s:.4f}  J3/J4/J5 "
             + "/".join(f"{Jv[:, j].mean():.3f}" for j in (2, 3, 4))
@@ -217,6 +265,9 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
         if s < best["val_score"]:
             best = {"val_score": s, "theta": theta, "generation": gen, "val_J": _means(Jv)}
 
+    val_targets = targets_of(val, None)
+    say(f"objective {objective_form}: validation references "
+        + "/".join(f"{val_targets[k]:.3f}" for k in SCORED))
     validate(0)
     gen = 0
     for gen in range(1, generations + 1):
@@ -226,7 +277,8 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
         plants = ([None] if widths is None else
                   [draw(widths, plant_rng) for _ in range(int(train_draws))])
         J = run_on(train, np.array([full(np.asarray(x)) for x in X]), idx, plants)
-        f = [objective(J[m]) for m in range(len(X))]
+        tk = targets_of(train, idx)
+        f = [objective(J[m], tk) for m in range(len(X))]
         es.tell(X, f)
         evaluations += len(X) * len(idx) * len(plants)
         elapsed = time.perf_counter() - t0
@@ -243,8 +295,13 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
         "policy": POLICY_PATH,
         "params": result_params,
         "env_config": {"observation": list(OBSERVATION_FIELDS)},
-        "objective": {"form": "max_k r_k + lambda*mean_k r_k, r_k = mean J_k / target_k",
-                      "targets": TARGETS, "lambda": MEAN_WEIGHT},
+        "objective": ({"form": "max_k r_k + lambda*mean_k r_k, r_k = mean J_k / target_k",
+                       "targets": TARGETS, "lambda": MEAN_WEIGHT} if objective_form == "targets" else
+                      {"form": "max_k r_k + lambda*mean_k r_k, r_k = mean J_k / min over "
+                               "classical controllers of their mean J_k on the same cases",
+                       "reference": list(CLASSICAL), "indices": list(SCORED),
+                       "validation_references": {k: round(v, 5) for k, v in val_targets.items()},
+                       "lambda": MEAN_WEIGHT}),
         "provenance": {
             "command": command or "agents.search.search(...)",
             "seed": int(seed), "evaluations": int(evaluations),
@@ -260,6 +317,7 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
             "randomise": randomise if widths is not None else None,
             "train_draws": int(train_draws) if widths is not None else None,
             "val_draws": int(val_draws) if widths is not None else None,
+            "objective_form": objective_form,
         },
         "validation": {k2: round(v, 5) for k2, v in best["val_J"].items()},
         "learning_curve": [[int(e), round(float(s), 5)] for e, s in curve],
@@ -327,6 +385,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--train-draws", type=int, default=1, help="plant draws per generation")
     ap.add_argument("--val-draws", type=int, default=3, help="fixed plant draws of the validation")
     ap.add_argument("--x0-from", default=None, help="start from the weights of this result JSON")
+    ap.add_argument("--objective", choices=OBJECTIVES, default="classical",
+                    help="classical: J3/J4/J5 relative to the best classical controller on the same "
+                         "cases (O2); targets: the fixed targets 0.55/0.85/0.90 (O1)")
     a = ap.parse_args(argv)
     start = load_result(a.x0_from)["params"] if a.x0_from else None  # its weights and settings
     command = "python -m agents.search " + " ".join(sys.argv[1:] if argv is None else argv)
@@ -337,7 +398,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    val_every=a.val_every, time_limit_s=a.time_limit, train_suite=a.train_suite,
                    val_suite=a.val_suite, command=command, randomise=a.randomise,
                    train_draws=a.train_draws, val_draws=a.val_draws,
-                   x0=start["weights"] if start else None,
+                   x0=start["weights"] if start else None, objective_form=a.objective,
                    params={k: v for k, v in start.items() if k != "weights"} if start else None)
         # final test only: the benchmark never enters the search or the selection
         bm, _ = benchmark_means(r["params"])

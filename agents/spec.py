@@ -13,15 +13,29 @@ the 16 desired device forces of the clipped-optimal LQG regulator, computed from
 steady-state Kalman estimate of the 54-state model (kN / 1000) — a state estimate on
 the env's own model. ``frame_stack`` = k keeps the last k agent observations (history).
 
-Action forms (``action``), the agent acting in [−1, 1]:
+Action forms (``action``, the maths in :mod:`baselines.forms`), the agent acting in [−1, 1];
+``base`` (and ``target``) are policy names (:mod:`mr_isolation_env.policy_names`:
+``"hierarchical"``, ``"agent:cmaes"``, ``"sb3:PATH"``, a form name …), resolved and so
+checked when the agent's interface is built:
 
 * ``"voltage"``: the 16 commands, v = (a + 1)/2;
-* ``"residual"``: v = clip(v_base + residual_scale·a, 0, 1) around ``base`` (a scripted
-  controller: ``"hierarchical"`` or ``"clipped-optimal"``);
+* ``"residual"``: v = clip(v_base + residual_scale·a, 0, 1) around ``base``;
 * ``"scaled"``: v = v_base·(a + 1)/2 — the agent sets each device's voltage bound under
-  the scripted controller's command (for clipped-optimal: its V_max per device).
+  the base's command (for clipped-optimal: its V_max per device);
+* ``"blend"``: v = (1 − w)·v_base + w·v_target, w = (a + 1)/2 per ``groups``
+  (``"direction"``, 2 actions, default; or ``"location"``, 8);
+* ``"gains"``: v = clip(g·v_base, 0, 1), g = 1 + gain_range·a per ``groups``
+  (``"direction"`` 2, ``"location"`` 8 or ``"device"`` 16);
+* ``"modulate"``: the structured law ``base`` (e.g. ``"agent:cmaes"``) with its weights
+  θ_f = θ_f0 + modulate_scale·a_f for the features named in ``modulate``.
 
 ``action_repeat`` = k holds each action for k control steps (0.005 s each).
+``action_smoothing`` = α in [0, 1) filters the agent's action once per agent step,
+a_eff = α·a_prev,eff + (1 − α)·a (a new episode starts from its first action), in
+training and evaluation alike. ``action_rate_penalty`` = c ≥ 0 (training only, in
+:class:`agents.vec_env.SB3VecEnv`) subtracts c·mean_k((a_t,k − a_t−1,k)²) from each
+agent step's reward (the agent's raw actions, clipped to [−1, 1]; none on an
+episode's first step).
 
 ``env_extra``: further env config keys of the *training* env only, e.g. ``{"n_sub": 2}``
 (2 integration sub-steps instead of 4, within SPEC §9: the env is 1.4× faster at 256
@@ -32,12 +46,16 @@ defaults.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 ALGORITHMS = ("ppo", "sac", "td3", "a2c", "recurrent-ppo")
-ACTION_FORMS = ("voltage", "residual", "scaled")
+ACTION_FORMS = ("voltage", "residual", "scaled", "blend", "gains", "modulate")
+#: the scripted bases of the first agents (any policy name is accepted now)
 BASE_POLICIES = ("hierarchical", "clipped-optimal")
+#: value groups of the blend and gains forms (baselines.forms.GROUP_SIZES)
+FORM_GROUPS = {"blend": ("direction", "location"), "gains": ("direction", "location", "device")}
 FEATURES = ("lqg",)
 #: the training default: never the benchmark's records (SPEC §5)
 DEFAULT_TRAIN_SUITES = ("out-of-sample-train",)
@@ -56,6 +74,13 @@ class AgentSpec:
     base: str | None = None
     residual_scale: float = 0.5
     action_repeat: int = 1
+    target: str | None = None
+    groups: str | None = None
+    gain_range: float = 1.0
+    modulate: tuple[str, ...] = ()
+    modulate_scale: float = 0.2
+    action_smoothing: float = 0.0
+    action_rate_penalty: float = 0.0
     normalize: bool = True
     suites: tuple[str, ...] = DEFAULT_TRAIN_SUITES
     records: tuple[str, ...] | None = None
@@ -88,14 +113,17 @@ class AgentSpec:
         _choice("action", self.action, ACTION_FORMS)
         for f in self.features:
             _choice("features", f, FEATURES)
+        self.modulate = (self.modulate,) if isinstance(self.modulate, str) else tuple(self.modulate)
         if self.action == "voltage":
             if self.base is not None:
-                raise ValueError("base: only the 'residual' and 'scaled' action forms use a base "
-                                 f"controller (action='voltage', base={self.base!r})")
+                raise ValueError("base: the 'voltage' action form has no base controller "
+                                 f"(action='voltage', base={self.base!r})")
         else:
             if self.base is None:
-                raise ValueError(f"action={self.action!r} needs base: one of {BASE_POLICIES}")
-            _choice("base", self.base, BASE_POLICIES)
+                raise ValueError(f"action={self.action!r} needs base: a policy name, e.g. "
+                                 f"{', '.join(BASE_POLICIES)} or agent:cmaes")
+            _policy_name("base", self.base)
+        self._check_form()
         for name in ("frame_stack", "action_repeat"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
@@ -111,6 +139,55 @@ class AgentSpec:
             raise ValueError(f"sensor_noise must be ≥ 0, got {self.sensor_noise!r}")
         if not (isinstance(self.measurement_delay, int) and self.measurement_delay >= 0):
             raise ValueError(f"measurement_delay must be a whole number ≥ 0, got {self.measurement_delay!r}")
+
+    def _check_form(self) -> None:
+        """The form's own fields: ``target``, ``groups``, ``gain_range``, ``modulate``,
+        ``modulate_scale``, ``action_smoothing``, ``action_rate_penalty``."""
+        if self.action == "blend":
+            if self.target is None:
+                raise ValueError("action='blend' needs target: the policy name blended toward (w = 1)")
+            _policy_name("target", self.target)
+        elif self.target is not None:
+            raise ValueError(f"target: only the 'blend' action form has one (action={self.action!r})")
+        if self.action in FORM_GROUPS:
+            if self.groups is not None:
+                _choice("groups", self.groups, FORM_GROUPS[self.action])
+        elif self.groups is not None:
+            raise ValueError(f"groups: only the 'blend' and 'gains' forms have them (action={self.action!r})")
+        if self.action == "modulate":
+            from .structured import FEATURES
+
+            if not self.modulate:
+                raise ValueError(f"action='modulate' needs modulate: feature names, of {', '.join(FEATURES)}")
+            for f in self.modulate:
+                _choice("modulate", f, FEATURES)
+            if len(set(self.modulate)) != len(self.modulate):
+                raise ValueError(f"modulate: a feature named twice in {list(self.modulate)}")
+        elif self.modulate:
+            raise ValueError(f"modulate: only the 'modulate' action form uses it (action={self.action!r})")
+        for name, lo, hi, closed in (("gain_range", 0.0, math.inf, False),
+                                     ("modulate_scale", 0.0, math.inf, False),
+                                     ("action_smoothing", 0.0, 1.0, None),
+                                     ("action_rate_penalty", 0.0, math.inf, True)):
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            ok = ok and ((lo <= v < hi) if closed is None else (v >= lo if closed else v > lo))
+            if not ok:
+                rng = {None: "in [0, 1)", True: "≥ 0", False: "> 0"}[closed]
+                raise ValueError(f"{name} must be a finite number {rng}, got {v!r}")
+
+    @property
+    def action_size(self) -> int:
+        """The agent's action dimension (the form's ``size``, baselines.forms)."""
+        if self.action in FORM_GROUPS:
+            return {"direction": 2, "location": 8, "device": 16}[self.groups or "direction"]
+        if self.action == "modulate":
+            return len(self.modulate)
+        return 16
+
+    def policy_names(self) -> tuple[str, ...]:
+        """The policies the action form runs over: ``base`` and, for blend, ``target``."""
+        return tuple(n for n in (self.base, self.target) if n is not None)
 
     # -- the env it implies ------------------------------------------------------
     def observation_fields(self) -> tuple[str, ...]:
@@ -148,6 +225,13 @@ class AgentSpec:
         if unknown:
             raise ValueError(f"agent spec: unknown field(s) {sorted(unknown)}; valid: {sorted(known)}")
         return cls(**data)
+
+
+def _policy_name(name: str, value: Any) -> None:
+    """A policy name's shape (it is resolved, and so fully checked, by the interface)."""
+    if not (isinstance(value, str) and value.strip() and "," not in value):
+        raise ValueError(f"{name}: a policy name (no commas), e.g. {', '.join(BASE_POLICIES)} "
+                         f"or agent:cmaes; got {value!r}")
 
 
 def _choice(name: str, value: Any, valid: tuple[str, ...]) -> None:

@@ -149,6 +149,8 @@ class StructuredPolicy(MeasuredPolicy):
     """
 
     name = "structured"
+    #: the weights' names, in θ's order (the hook of baselines.forms.Modulate)
+    feature_names = FEATURES
 
     def __init__(self, model: ControlModel, layout: ObservationLayout,
                  params: Mapping[str, Any] | None = None, thetas: np.ndarray | None = None) -> None:
@@ -164,15 +166,29 @@ class StructuredPolicy(MeasuredPolicy):
         self._used = {f: bool(u) for f, u in zip(FEATURES, used)}
         sc = self.params["scales"]
         self._ds, self._vs, self._fs = sc["stroke_m"], sc["velocity_m_s"], sc["force_kn"]
+        self._observer = self._lqg = None
+        self._build_estimators()
+        self.reset(self.n_members)
+
+    def _build_estimators(self) -> None:
+        """The observer (absolute velocity) and LQG estimator the used features need."""
         need_va = any(self._used[f] for f in ("sky", "sky_velocity", "abs_velocity", "hier"))
-        self._observer = (AbsoluteVelocityObserver(model, self.params["leak_time_s"])
-                          if need_va else None)
-        self._lqg = None
-        if self._used["lqg"] or self._used["lqg_force"]:
+        if need_va and self._observer is None:
+            self._observer = AbsoluteVelocityObserver(self.model, self.params["leak_time_s"])
+        if (self._used["lqg"] or self._used["lqg_force"]) and self._lqg is None:
             kw = dict(self.params["lqg"])
             kw["noise_rms"] = tuple(kw["noise_rms"])
-            self._lqg = design_lqg(model, **kw)
-        self.reset(self.n_members)
+            self._lqg = design_lqg(self.model, **kw)
+
+    def require_features(self, names: Sequence[str]) -> None:
+        """Compute the features ``names`` every step even where their weight is 0 (for weight
+        offsets, :meth:`combine`); restarts the estimators (call before the first step)."""
+        bad = [f for f in names if f not in FEATURES]
+        if bad:
+            raise ValueError(f"unknown feature(s) {bad}; valid: {', '.join(FEATURES)}")
+        self._used.update({f: True for f in names})
+        self._build_estimators()
+        self.reset(self._n)
 
     @classmethod
     def from_env(cls, env, params: Mapping[str, Any] | None = None, **kwargs):
@@ -251,13 +267,19 @@ class StructuredPolicy(MeasuredPolicy):
             phi["lqg_force"] = gate * np.minimum(np.abs(f_c) / self._fs, _LQG_CAP)
         return phi
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        phi = self.features(obs)
+    def combine(self, phi: Mapping[str, np.ndarray], weight_offsets: np.ndarray | None = None) -> np.ndarray:
+        """The commands (L, 16) of law (S1) from features ``phi`` (:meth:`features`), with
+        per-lane weight offsets (L, len(FEATURES)) added to θ (``None``: none; zeros give
+        the same commands bit for bit — θ + 0 = θ)."""
+        theta = self._theta_lanes if weight_offsets is None else self._theta_lanes + weight_offsets
         z = np.zeros((self._n, 16))
         for j, f in enumerate(FEATURES):
             if self._used[f]:
-                z += self._theta_lanes[:, j:j + 1] * phi[f]
-        return shaped_like(obs, np.clip(z, 0.0, 1.0))
+                z += theta[:, j:j + 1] * phi[f]
+        return np.clip(z, 0.0, 1.0)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return shaped_like(obs, self.combine(self.features(obs)))
 
 
 def params_from_theta(theta: Sequence[float], base: Mapping[str, Any] | None = None) -> dict[str, Any]:

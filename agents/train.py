@@ -120,7 +120,8 @@ def _norm_state(model) -> dict | None:
 
 
 def _callbacks(spec: AgentSpec, out: Path, eval_freq: int, checkpoint_freq: int, n_envs: int,
-               curve: list, best: dict, timing: dict, verbose: int, on_checkpoint):
+               curve: list, best: dict, timing: dict, verbose: int, on_checkpoint,
+               validate_at_start: bool = False):
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from .loading import AgentPolicy
@@ -150,6 +151,10 @@ def _callbacks(spec: AgentSpec, out: Path, eval_freq: int, checkpoint_freq: int,
             if best.get("score") is None or scores["score"] < best["score"]:
                 best.update(entry)
                 save_model(self.model, out / "best_model.zip", state)
+
+        def _on_training_start(self) -> None:
+            if validate_at_start and spec.val_suite:  # the agent's start, before any update
+                self._evaluate()
 
         def _on_step(self) -> bool:
             if spec.val_suite and self.num_timesteps >= self._next:
@@ -204,7 +209,8 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
           seed: int = 0, n_envs: int | None = None, hyperparams: str | Path | dict | None = None,
           eval_freq: int = 100_000, checkpoint_freq: int = CHECKPOINT_FREQ, progress_bar: bool = False,
           tensorboard: bool = True, device: str = "cpu", verbose: int = 0,
-          command: str | None = None, torch_threads: int = 1) -> TrainResult:
+          command: str | None = None, torch_threads: int = 1,
+          validate_at_start: bool = False) -> TrainResult:
     """Train and save an agent (see module docstring); returns what the run produced.
 
     ``timesteps``: agent steps over all lanes (default: the YAML's ``n_timesteps``);
@@ -212,7 +218,8 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     of the spec's algorithm); ``torch_threads``: PyTorch's intra-op threads (default 1:
     the networks are small, and next to a busy core two threads trained PPO 4.7× slower
     than one here — benchmarks/bench_training.py); ``checkpoint_freq``: steps between
-    saves of the last model (0: only at the end). Ctrl-C saves the last model and raises
+    saves of the last model (0: only at the end); ``validate_at_start``: validate the
+    untrained agent too (the learning curve's first point, at 0 steps). Ctrl-C saves the last model and raises
     :class:`TrainingInterrupted`.
     """
     import torch
@@ -227,7 +234,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     cls = algorithm_class(spec.algorithm)
     hp = dict(hyperparams) if isinstance(hyperparams, dict) else \
         load_hyperparams(hyperparams if hyperparams is not None else spec.algorithm)
-    run, kwargs = split_hyperparams(hp)
+    run, kwargs = split_hyperparams(hp, n_actions=spec.action_size)
     total = int(timesteps if timesteps is not None else float(run.get("n_timesteps", 1e6)))
     if total < 1:
         raise ValueError(f"timesteps must be ≥ 1, got {total}")
@@ -282,7 +289,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
 
     result("running")  # a run folder loads from its first saved model on
     callbacks = _callbacks(spec, out, eval_freq, checkpoint_freq, n, curve, best, timing, verbose,
-                           lambda steps: result("running"))
+                           lambda steps: result("running"), validate_at_start)
     try:
         model.learn(total_timesteps=total, callback=callbacks, progress_bar=progress_bar,
                     tb_log_name=spec.algorithm)

@@ -14,6 +14,13 @@ same step (SB3's convention): the last observation goes to
 at the record's end under ``"truncate"`` (the default; SB3 bootstraps the value past it),
 False under ``"terminate"`` (docs/env.md "End of the record"). A lane whose episode ends inside a repeat starts its
 next episode with the rest of that repeat (at most k − 1 steps of 0.005 s).
+
+The action space is Box(−1, 1, (``interface.action_size``,)): the form's size (16 for
+voltage/residual/scaled, 2 or 8 for blend, 2/8/16 for gains, one per modulated weight).
+``action_smoothing`` filters each agent action once (before its repeats);
+``action_rate_penalty`` c subtracts c·mean((a_t − a_t−1)²) of the raw (clipped) agent
+actions from each agent step's reward, not on an episode's first step (:mod:`agents.spec`).
+The base policies are resolved with :func:`agents.loading.policy_factory`.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
 from mr_isolation_env.plant.observation import OBS_BOUND
 
 from .interface import AgentInterface
+from .loading import policy_factory
 from .spec import AgentSpec
 
 
@@ -51,10 +59,14 @@ class SB3VecEnv(VecEnv):
         cfg.update(config or {})
         self.venv = MRBaseIsolationVectorEnv(num_envs, cfg, autoreset_mode=AutoresetMode.SAME_STEP)
         self.venv.warm_normalisers()  # the uncontrolled runs of the whole pool, batched, up front
-        self.interface = AgentInterface(self.agent_spec, self.venv.model, self.venv.observation_layout)
+        self.interface = AgentInterface(self.agent_spec, self.venv.model, self.venv.observation_layout,
+                                        env=self.venv, resolve=policy_factory)
+        n_act = self.interface.action_size
         obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.size,), np.float32)
-        super().__init__(num_envs, obs_space, spaces.Box(-1.0, 1.0, (16,), np.float32))
-        self._actions = np.zeros((num_envs, 16))
+        super().__init__(num_envs, obs_space, spaces.Box(-1.0, 1.0, (n_act,), np.float32))
+        self._actions = np.zeros((num_envs, n_act))
+        self._prev_actions = np.zeros((num_envs, n_act))
+        self._has_prev = np.zeros(num_envs, dtype=bool)
         self._seed = seed
         self.render_mode = None
 
@@ -68,23 +80,42 @@ class SB3VecEnv(VecEnv):
         return self.interface.commands(actions)
 
     def reset(self):
-        seed = self._seeds[0] if getattr(self, "_seeds", None) else self._seed
+        # SB3's ``seed()`` fills ``_seeds``; until then they are None and the constructor's seed holds
+        seeds = getattr(self, "_seeds", None)
+        seed = seeds[0] if seeds and seeds[0] is not None else self._seed
         obs, _ = self.venv.reset(seed=seed)
         self._reset_seeds()
         self._seed = None
         self.interface.reset(self.num_envs)
+        self._has_prev[:] = False
         return self.interface.observe(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 16)
+        self._actions = np.clip(np.asarray(actions, dtype=float).reshape(self.num_envs, -1), -1.0, 1.0)
+        if self._actions.shape[1] != self.interface.action_size:
+            raise ValueError(f"actions of {self._actions.shape[1]} values per lane; the "
+                             f"{self.agent_spec.action!r} form takes {self.interface.action_size}")
+
+    def rate_penalty(self, actions: np.ndarray) -> np.ndarray:
+        """c·mean((a_t − a_t−1)²) per lane (0 on an episode's first agent step); advances
+        the stored previous actions."""
+        c = self.agent_spec.action_rate_penalty
+        pen = np.zeros(self.num_envs)
+        if c > 0.0:
+            pen = np.where(self._has_prev, c * np.mean((actions - self._prev_actions) ** 2, axis=1), 0.0)
+        self._prev_actions = actions.copy()
+        self._has_prev[:] = True
+        return pen
 
     def step_wait(self):
         L = self.num_envs
         reward = np.zeros(L)
         dones = np.zeros(L, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(L)]
+        reward -= self.rate_penalty(self._actions)
+        applied = self.interface.smooth(self._actions)
         for _ in range(self.agent_spec.action_repeat):
-            cmd = self.interface.commands(self._actions)
+            cmd = self.interface.commands(applied)
             obs, rew, term, trunc, info = self.venv.step(cmd)
             live = ~dones
             reward[live] += rew[live]
@@ -102,6 +133,7 @@ class SB3VecEnv(VecEnv):
                         infos[i]["terminated"] = info["terminated"][i]
             agent_obs = self.interface.observe(obs, restarted=restarted if restarted.any() else None)
             dones |= ended
+        self._has_prev[dones] = False
         return agent_obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:

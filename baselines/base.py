@@ -50,7 +50,8 @@ class MeasuredPolicy:
         """Clear the state of the lanes in the bool mask ``lanes`` (new episodes there)."""
 
     def measurements(self, obs: np.ndarray) -> Measurements:
-        f = self.layout.physical(np.atleast_2d(obs))
+        """The physical measurements of an observation (n,) or batch (L, n)."""
+        f = self.layout.physical(np.atleast_2d(obs), REQUIRED_FIELDS)
         ub, vb = f["base_disp"], f["base_vel"]
         return Measurements(ub, vb, f["force"], ub @ self._P.T, vb @ self._P.T)
 

@@ -245,7 +245,7 @@ class ClippedOptimal(MeasuredPolicy):
     def _y(self, obs: np.ndarray, m) -> np.ndarray:
         if self.design.measurement == "base":
             return np.concatenate([m.base_disp, m.base_vel], axis=1)
-        acc = self.layout.physical(np.atleast_2d(obs))["floor_acc"]
+        acc = self.layout.physical(np.atleast_2d(obs), ("floor_acc",))["floor_acc"]
         return np.concatenate([acc, m.base_disp], axis=1)
 
     def act(self, obs: np.ndarray) -> np.ndarray:

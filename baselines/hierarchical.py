@@ -37,7 +37,7 @@ from mr_isolation_env.plant.inverse import THESIS_INVERSE, InverseModel
 from mr_isolation_env.plant.model import ControlModel
 from mr_isolation_env.plant.observation import ObservationLayout
 
-from .base import MeasuredPolicy, shaped_like
+from .base import Measurements, MeasuredPolicy, shaped_like
 from .kernels import hierarchical_lanes
 
 #: default desired-force amplitude ζ (kN): the value that, with the default velocity source,
@@ -134,6 +134,7 @@ class AbsoluteVelocityObserver:
         self._x = np.zeros((n_lanes, self._PhiT.shape[0]))
         self._prev = np.zeros((n_lanes, 3))
         self._fresh = np.ones(n_lanes, dtype=bool)   # no previous sample yet
+        self._any_fresh = True
 
     def reset_lanes(self, lanes: np.ndarray) -> None:
         """Restart the masked lanes (the building at rest; the next sample is their first)."""
@@ -141,6 +142,7 @@ class AbsoluteVelocityObserver:
         if lanes.shape[0] == self._x.shape[0]:
             self._x[lanes] = 0.0
             self._fresh[lanes] = True
+            self._any_fresh = bool(self._fresh.any())
 
     def base_force(self, base_disp: np.ndarray, base_vel: np.ndarray, force: np.ndarray) -> np.ndarray:
         """F_b (L, 3): generalised force of bearings and devices on the base (kN, kN·m)."""
@@ -152,10 +154,12 @@ class AbsoluteVelocityObserver:
         if self._x.shape[0] != Fb.shape[0]:
             self.reset(Fb.shape[0])
         x = self._x @ self._PhiT + self._prev @ self._G0T + Fb @ self._G1T
-        x[self._fresh] = 0.0
+        if self._any_fresh:
+            x[self._fresh] = 0.0
+            self._fresh[:] = False
+            self._any_fresh = False
         self._x = x
         self._prev = Fb
-        self._fresh[:] = False
         return self._x[:, -3:].copy()
 
 
@@ -218,12 +222,13 @@ class Hierarchical(MeasuredPolicy):
         self._fresh[:] = False
         return self._vg
 
-    def drive_velocity(self, obs: np.ndarray) -> np.ndarray:
-        """ẋ₀ (L, 3) whose x, y signs give f_d (m/s); advances the velocity estimate one step."""
-        m = self.measurements(obs)
+    def drive_velocity(self, obs: np.ndarray, m: Measurements | None = None) -> np.ndarray:
+        """ẋ₀ (L, 3) whose x, y signs give f_d (m/s); advances the velocity estimate one step.
+        ``m``: ``self.measurements(obs)`` if the caller has it already."""
+        m = self.measurements(obs) if m is None else m
         vb = m.base_vel.copy()
         if self.velocity == "absolute":
-            ag = self.layout.physical(np.atleast_2d(obs))["ground_acc"]
+            ag = self.layout.physical(np.atleast_2d(obs), ("ground_acc",))["ground_acc"]
             vb[:, :2] += self.ground_gain * self._ground_velocity(ag)
         elif self.velocity == "estimated":
             vb = self._observer.update(m.base_disp, m.base_vel, m.force)
@@ -231,7 +236,7 @@ class Hierarchical(MeasuredPolicy):
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         m = self.measurements(obs)
-        vd = self.drive_velocity(obs)
+        vd = self.drive_velocity(obs, m)
         v, self.last_desired_force = hierarchical_commands(
             vd, m.force, m.stroke, m.stroke_vel, self.zeta, self.inverse)
         return shaped_like(obs, v)

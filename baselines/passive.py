@@ -18,6 +18,15 @@ class _Constant:
     def reset(self, n_lanes: int = 1) -> None:
         pass
 
+    @property
+    def open_loop_command(self) -> np.ndarray:
+        """The 16 commands (normalised, ×10 V) :meth:`act` returns whatever it observes.
+
+        Its presence tells the evaluation it may run this policy's lanes in one compiled
+        loop without calling :meth:`act` (:mod:`mr_isolation_env.sim.open_loop`); a
+        subclass whose commands depend on the observation must set it to None."""
+        return np.full(16, self.value)
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         shape = (16,) if np.ndim(obs) == 1 else (np.shape(obs)[0], 16)
         return np.full(shape, self.value)

@@ -83,8 +83,21 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
                                               help="observation fields (add ground_acc, floor_acc, …)"),
               features: str = typer.Option("", "--features", help="'lqg': the LQG desired forces"),
               frame_stack: int = typer.Option(1, "--frame-stack", min=1),
-              action: str = typer.Option("voltage", "--action", help="voltage, residual or scaled"),
-              base: Optional[str] = typer.Option(None, "--base", help="hierarchical or clipped-optimal"),
+              action: str = typer.Option("voltage", "--action", help="voltage, residual, scaled, "
+                                         "blend, gains or modulate (docs/agents.md \"Action forms\")"),
+              base: Optional[str] = typer.Option(None, "--base", help="the policy the form acts on: "
+                                                 "hierarchical, clipped-optimal, agent:cmaes, sb3:RUN …"),
+              target: Optional[str] = typer.Option(None, "--target", help="blend: the policy at w = 1"),
+              groups: Optional[str] = typer.Option(None, "--groups", help="blend/gains: direction "
+                                                   "(default), location or (gains) device"),
+              gain_range: float = typer.Option(1.0, "--gain-range", help="gains: g = 1 + range·a"),
+              modulate: str = typer.Option("", "--modulate", help="modulate: comma-separated "
+                                           "weights of the structured law, e.g. hier,sky"),
+              modulate_scale: float = typer.Option(0.2, "--modulate-scale", help="modulate: θ = θ0 + scale·a"),
+              action_smoothing: float = typer.Option(0.0, "--action-smoothing", help="first-order "
+                                                     "filter α in [0, 1) of the agent's action"),
+              action_rate_penalty: float = typer.Option(0.0, "--action-rate-penalty", help="reward −= "
+                                                        "c·mean((a_t − a_t−1)²) (training only)"),
               residual_scale: float = typer.Option(0.5, "--residual-scale"),
               action_repeat: int = typer.Option(1, "--action-repeat", min=1),
               reward: str = typer.Option("objective", "--reward", help="objective or instantaneous"),
@@ -125,7 +138,10 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
         names = tuple(s.strip() for s in (record_names or "").split(";") if s.strip()) or None
         try:
             spec = AgentSpec(algorithm=algorithm, observation=_split(observation), features=_split(features),
-                             frame_stack=frame_stack, action=action, base=base,
+                             frame_stack=frame_stack, action=action, base=base, target=target,
+                             groups=groups, gain_range=gain_range, modulate=_split(modulate),
+                             modulate_scale=modulate_scale, action_smoothing=action_smoothing,
+                             action_rate_penalty=action_rate_penalty,
                              residual_scale=residual_scale, action_repeat=action_repeat,
                              normalize=normalize, suites=suite_list, records=names, val_suite=val,
                              intensity=_intensity(intensity), reward=reward,
@@ -174,7 +190,10 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
                                                        "preset for training and validation "
                                                        "(docs/robustness.md)"),
                x0_from: Optional[Path] = typer.Option(None, "--x0-from", help="start from the "
-                                                      "weights of this result JSON")) -> None:
+                                                      "weights of this result JSON"),
+               objective: str = typer.Option("classical", "--objective", help="classical: J3/J4/J5 "
+                                             "relative to the best classical controller on the same "
+                                             "cases (O2); targets: the fixed targets of agent:cmaes (O1)")) -> None:
         """Direct policy search (CMA-ES) of the structured controller, out of sample
         (docs/agents.md; needs the \\[train] extra for `cma`)."""
         try:
@@ -203,6 +222,9 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
             argv += ["--randomise", randomise]
         if x0_from is not None:
             argv += ["--x0-from", str(x0_from)]
+        if objective not in ("classical", "targets"):
+            raise typer.BadParameter(f"{objective!r}: give classical or targets", param_hint="--objective")
+        argv += ["--objective", objective]
         try:
             run(argv)
         except ValueError as exc:
@@ -258,7 +280,11 @@ def _paired_markdown(paired) -> str:
 
 def _hint(message: str) -> str:
     """The CLI option a spec/env error message is about."""
-    for key, opt in (("algorithm", "--algo"), ("action", "--action"), ("base", "--base"),
+    for key, opt in (("algorithm", "--algo"), ("action_smoothing", "--action-smoothing"),
+                     ("action_rate_penalty", "--action-rate-penalty"), ("action", "--action"),
+                     ("base", "--base"), ("target", "--target"), ("groups", "--groups"),
+                     ("gain_range", "--gain-range"), ("modulate_scale", "--modulate-scale"),
+                     ("modulate", "--modulate"),
                      ("features", "--features"), ("observation", "--observation"),
                      ("frame_stack", "--frame-stack"), ("residual_scale", "--residual-scale"),
                      ("reward_weights", "--reward-weights"), ("reward_shaping", "--reward-shaping"),

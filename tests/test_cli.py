@@ -297,3 +297,30 @@ def test_n_sub_beyond_its_bound_is_a_clean_cli_error(command):
     result = runner().invoke(app, [command, "--n-sub", "100"])
     assert result.exit_code == 2
     assert "--n-sub" in result.stderr and "Traceback" not in result.stderr + result.stdout
+
+
+@pytest.mark.parametrize("args, option, text", [
+    (["--action", "blend", "--base", "hierarchical"], "--action", "needs target"),
+    (["--action", "blend", "--base", "hierarchical", "--target", "agent:cmaes", "--groups", "nope"],
+     "--groups", "direction, location"),
+    (["--action", "gains", "--base", "hierarchical", "--gain-range", "0"], "--gain-range", "> 0"),
+    (["--action", "modulate", "--base", "agent:cmaes", "--modulate", "nope"], "--modulate", "nope"),
+    (["--action", "blend", "--base", "hierarchical", "--target", "agent:cmaes",
+      "--action-smoothing", "1"], "--action-smoothing", "[0, 1)"),
+    (["--action", "blend", "--base", "hierarchical", "--target", "agent:cmaes",
+      "--action-rate-penalty", "-1"], "--action-rate-penalty", "≥ 0"),
+])
+def test_train_action_form_options_are_checked(tmp_path, args, option, text):
+    """The action-form options of ``train`` (issue 18) reach the spec and its errors name them."""
+    pytest.importorskip("stable_baselines3")
+    res = runner().invoke(app, ["train", "--algo", "td3", "--timesteps", "5", "--out",
+                                str(tmp_path / "r"), *args])
+    assert res.exit_code == 2
+    assert option in res.stderr and flat(text) in flat(res.stderr), res.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_search_objective_option_is_checked():
+    pytest.importorskip("cma")
+    res = runner().invoke(app, ["search", "--generations", "1", "--objective", "fixed"])
+    assert res.exit_code == 2 and "--objective" in res.stderr

@@ -226,3 +226,42 @@ def test_end_of_record_config_is_checked():
         with pytest.raises(ConfigError, match="end_of_record must be one of") as exc:
             MRBaseIsolationEnv({"end_of_record": bad})
         assert exc.value.key == "end_of_record"
+
+
+def test_state_fields_in_the_evaluation_harness_equal_the_env():
+    """A policy evaluated by the harness sees the state fields the env gives it (issue 18:
+    an agent trained on them is evaluated on them)."""
+    from mr_isolation_env.evaluation.harness import evaluate
+
+    rec, orient = "Gazli, USSR / Karakyr", "FP-x/FN-y"
+    seen: list[np.ndarray] = []
+
+    class Recorder:
+        def reset(self, n_lanes: int = 1) -> None:
+            pass
+
+        def act(self, obs):
+            seen.append(np.array(obs[0]))  # lane 0: the first case (FP-x/FN-y)
+            return np.full((obs.shape[0], 16), 0.5)
+
+    layouts = []
+
+    def factory(env):
+        layouts.append(env.unwrapped.observation_layout)  # the harness orders the fields its way
+        return Recorder()
+
+    factory.env_config = {"observation": FIELDS}
+    evaluate({"rec": factory}, suite="out-of-sample-val", records=[rec], orientations=(orient,))
+    env = MRBaseIsolationEnv({"suite": "out-of-sample-val", "records": [rec], "observation": FIELDS})
+    obs, _ = env.reset(seed=0, options={"record": rec, "orientation": orient})
+    mine, theirs = env.observation_layout.slices, layouts[0].slices
+    assert set(theirs) == set(FIELDS)
+    n = min(len(seen), 1500)
+    assert n > 1000
+    for k in range(n):
+        for f in FIELDS:
+            np.testing.assert_allclose(seen[k][theirs[f]], obs[mine[f]], rtol=1e-6, atol=1e-9,
+                                       err_msg=f"step {k}, {f}")
+        obs, *_ = env.step(np.full(16, 0.5, dtype=np.float32))
+    late = seen[n - 1][theirs["objective_peaks"]]
+    assert np.all(late[:5] > 0.01)  # the peaks have grown: the check compared live values

@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.search import CaseSet, load_result, objective, search
+from agents.search import CaseSet, classical_targets, load_result, objective, search
 from agents.structured import FEATURES, StructuredPolicy, default_params, validate_params
 from baselines.clipped_optimal import ClippedOptimal, design_lqg
+from mr_isolation_env.criteria.indices import J_NAMES
 from mr_isolation_env.evaluation.harness import evaluate, make_env
 
 SHIPPED = Path(__file__).resolve().parents[1] / "agents" / "shipped" / "cmaes.json"
@@ -132,7 +133,35 @@ def test_tiny_search_writes_valid_json(tmp_path):
     # the recorded validation J is what the selected parameters give
     val = CaseSet("out-of-sample-val", SHORT_VAL)
     J = val.run(np.array([[w[f] for f in FEATURES]]), data["params"])[0]
-    assert objective(J) == pytest.approx(prov["val_score"], abs=1e-9)
+    assert prov["objective_form"] == "classical"
+    refs = classical_targets(val.reference())
+    assert data["objective"]["validation_references"] == {k: round(v, 5) for k, v in refs.items()}
+    assert objective(J, refs) == pytest.approx(prov["val_score"], abs=1e-9)
+
+
+def test_classical_reference_is_the_best_controller_per_index():
+    """(O2)'s references are the hierarchical / clipped-optimal runs on the same cases:
+    they equal the harness's J for those controllers, and the per-index minimum is taken."""
+    from mr_isolation_env.evaluation.harness import evaluate
+    from mr_isolation_env.policy_names import policy_factory
+
+    val = CaseSet("out-of-sample-val", SHORT_VAL)
+    ref = val.reference()
+    assert ref.shape == (2, len(val), 9)
+    df = evaluate({n: policy_factory(n) for n in ("hierarchical", "clipped-optimal")},
+                  suite="out-of-sample-val", records=SHORT_VAL)
+    for p, name in enumerate(("hierarchical", "clipped-optimal")):
+        sub = df[df.policy == name][list(J_NAMES)].to_numpy()
+        np.testing.assert_allclose(ref[p], sub, rtol=0, atol=1e-12)
+    t = classical_targets(ref)
+    means = ref.mean(axis=1)
+    for k in ("J3", "J4", "J5"):
+        j = J_NAMES.index(k)
+        assert t[k] == min(means[0, j], means[1, j])
+    # a law equal to the best controller on every index scores exactly 1.5
+    assert objective(t, t) == pytest.approx(1.5)
+    with pytest.raises(ValueError, match="objective_form"):
+        search(objective_form="fixed", generations=1, log=None)
 
 
 def test_shipped_agent_reproduces_its_benchmark_numbers():

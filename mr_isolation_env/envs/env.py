@@ -48,7 +48,7 @@ from ..criteria.objective import (fill_observation, objective_state, running_obj
                                   shaping_weights, state_codes)
 from ..criteria.running import N_ACC, criteria_from_running, normaliser, observe_lanes
 from ..sim.simulation import DT, N_SUB, Simulator, uncontrolled_peaks
-from ..sim.single_lane import BAD_ACTION, BAD_RESPONSE, env_step_reward
+from ..sim.single_lane import BAD_ACTION, BAD_RESPONSE, direct_entry, env_step_reward
 from ..errors import ActionError, ConfigError
 from . import termination
 from . import validation as V
@@ -61,7 +61,8 @@ from ..criteria.indices import absolute_peaks
 from ..criteria.running import peaks_from_running
 
 _TRUE = np.ones(1, dtype=np.bool_)
-_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+_F32, _F64 = np.dtype(np.float32), np.dtype(np.float64)
+_ACTION_SHAPE = (N_DEVICES,)
 DEFAULT_REWARD_WEIGHTS = {"J1": 1 / 7, "J2": 1 / 7, "J3": 1 / 7, "J4": 1 / 7, "J5": 1 / 7,
                           "J6": 0.0, "J7": 1 / 7, "J8": 1 / 7, "J9": 0.0}
 
@@ -355,9 +356,15 @@ class MRBaseIsolationEnv(gym.Env):
         if self._k >= self._end:
             raise RuntimeError("episode has ended (truncated or terminated); call reset()")
         a = action
-        if type(a) is not np.ndarray or a.dtype not in _FLOATS or a.shape != (N_DEVICES,) \
-                or not a.flags.c_contiguous:
-            a = V.coerce_action(action, (N_DEVICES,))  # ActionError on complex/str/shape
+        # the common case (a float32/float64 C array of 16 commands, as from the action
+        # space or a policy) calls the compiled overload directly; anything else goes
+        # through coerce_action and numba's dispatch (builtin dtypes are singletons)
+        if type(a) is np.ndarray and a.shape == _ACTION_SHAPE and \
+                ((dt := a.dtype) is _F32 or dt is _F64) and (fl := a.flags).c_contiguous and fl.writeable:
+            step_fn = self._call32 if dt is _F32 else self._call64
+        else:
+            a = V.coerce_action(action, _ACTION_SHAPE)  # ActionError on complex/str/shape
+            step_fn = env_step_reward
         k = self._k
         g = self._ground
         sim = self.simulator
@@ -365,10 +372,14 @@ class MRBaseIsolationEnv(gym.Env):
             if not np.all(np.isfinite(a)):
                 raise ActionError(f"action has non-finite values at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
             a = self.actuators.apply(np.clip(a, 0.0, 1.0).reshape(1, N_DEVICES), k, sim)[0]
+            step_fn = env_step_reward
         if self._step_sim is not sim:  # the simulator was replaced (reset draws a plant)
             self._prepare_step()
+            step_fn = env_step_reward
+        if step_fn is None:  # first step of the episode with this action dtype
+            step_fn = self._resolve_step(a)
         # one compiled call: plant, outputs, running J, observation, reward (single_lane)
-        status, reward, iso = env_step_reward(*self._step_args, a, g, k, *self._step_tail)
+        status, reward, iso = step_fn(*self._step_args, a, g, k, *self._step_tail)
         if status == BAD_ACTION:
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ActionError(f"action has non-finite values at indices {bad}")
@@ -431,6 +442,24 @@ class MRBaseIsolationEnv(gym.Env):
         self._passthrough = self.sensors.passthrough
         self._terminate_at_end = self.config["end_of_record"] == "terminate"
         self._label = self.record.label
+        self._call32 = self._call64 = None  # see _resolve_step
+
+    def _resolve_step(self, action: np.ndarray):
+        """The compiled overload of ``env_step_reward`` for this episode's arrays and an
+        ``action`` of this dtype (:func:`..sim.single_lane.direct_entry`), kept for the
+        episode's later steps: the arrays stay the same objects, so their types do too."""
+        fn = direct_entry(env_step_reward, (*self._step_args, action, self._ground, self._k,
+                                            *self._step_tail))
+        if action.dtype is _F32:
+            self._call32 = fn
+        else:
+            self._call64 = fn
+        return fn
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_call32"] = state["_call64"] = None  # compiled entry points: resolved again
+        return state
 
     def _info(self, terms: np.ndarray) -> dict[str, Any]:
         """``info`` of a step: time (s), record label, orientation, intensity, the dense

@@ -21,6 +21,7 @@ from ..atomic import write_text_atomic
 from ..envs.termination import PHYSICAL_STROKE
 from ..errors import StrokeWarning
 from ..sim.batch_runner import run_peaks_batch, uncontrolled_running_peaks
+from ..sim.open_loop import run_open_loop_peaks
 from ..criteria.indices import J_NAMES, criteria
 from ..ground_motions import ORIENTATIONS, get_record, load_suite
 from ..plant.observation import DEFAULT_FIELDS
@@ -124,10 +125,17 @@ def _policy_config(name: str, factory: Factory, config: Mapping[str, Any]) -> di
 
 def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks, n_sub: int,
                progress) -> dict[str, list[dict[str, Any]]]:
-    """One batch: every policy of ``factories`` on every case, on ``env``'s plant and sensors."""
+    """One batch: every policy of ``factories`` on every case, on ``env``'s plant and sensors.
+
+    Policies with an ``open_loop_command`` (16 commands whatever they observe: the passive
+    ones) run in one compiled loop (:func:`~..sim.open_loop.run_open_loop_peaks`) when the
+    sensors pass measurements through (no noise to draw, no delay); the others in the
+    batch's Python loop. Lanes are independent: the J are the same either way, bit for bit.
+    """
     names = list(factories)
     n = len(grounds)
-    acts = []
+    acts: dict[str, Callable] = {}
+    fixed: dict[str, np.ndarray] = {}
     for name in names:
         policy = factories[name](env)
         if hasattr(policy, "reset"):
@@ -135,22 +143,61 @@ def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks,
                 policy.reset(n)
             except TypeError:
                 policy.reset()
-        acts.append(policy.act if hasattr(policy, "act") else policy)
+        command = getattr(policy, "open_loop_command", None)
+        if command is not None and env.sensors.passthrough:
+            fixed[name] = np.broadcast_to(np.asarray(command, dtype=float), (16,))
+        else:
+            acts[name] = policy.act if hasattr(policy, "act") else policy
+    total = _batch_steps(grounds)
+    part = total * len(fixed) // max(len(names), 1)
+    peaks: dict[str, list] = {}
+    if fixed:
+        cmd = np.concatenate([np.tile(c, (n, 1)) for c in fixed.values()])
+        got = run_open_loop_peaks(env.building, grounds * len(fixed), cmd, n_sub=n_sub,
+                                  progress=_scaled(progress, total, part))
+        peaks.update({name: got[i * n:(i + 1) * n] for i, name in enumerate(fixed)})
+    if acts:
+        loop = list(acts.values())
 
-    def all_policies(obs: np.ndarray) -> np.ndarray:
-        # lanes are policy-major: lanes [i·n, (i+1)·n) belong to policy i
-        return np.concatenate([np.asarray(act(obs[i * n:(i + 1) * n]), dtype=float).reshape(n, 16)
-                               for i, act in enumerate(acts)])
+        def all_policies(obs: np.ndarray) -> np.ndarray:
+            # lanes are policy-major: lanes [i·n, (i+1)·n) belong to policy i
+            return np.concatenate([np.asarray(act(obs[i * n:(i + 1) * n]), dtype=float).reshape(n, 16)
+                                   for i, act in enumerate(loop)])
 
-    peaks = run_peaks_batch(env.building, grounds * len(names), all_policies, sensors=env.sensors,
-                            n_sub=n_sub, rng=env.np_random, progress=progress) if names else []
+        got = run_peaks_batch(env.building, grounds * len(acts), all_policies, sensors=env.sensors,
+                              n_sub=n_sub, rng=env.np_random, layout=env.observation_layout,
+                              normalisers=list(unc_peaks) * len(acts),
+                              progress=_scaled(progress, total, total - part))
+        peaks.update({name: got[i * n:(i + 1) * n] for i, name in enumerate(acts)})
     out: dict[str, list[dict[str, Any]]] = {}
-    for i, name in enumerate(names):
+    for name in names:
         out[name] = [{"record": rec.name, "orientation": o, "policy": name,
                       "stand_in": bool(rec.stand_in), **criteria(h, u), "label": rec.label,
                       "_iso": float(h.iso)}
-                     for (rec, o), h, u in zip(cases, peaks[i * n:(i + 1) * n], unc_peaks)]
+                     for (rec, o), h, u in zip(cases, peaks[name], unc_peaks)]
     return out
+
+
+def _batch_steps(grounds: Sequence[np.ndarray]) -> int:
+    """Steps one batch over ``grounds`` reports to ``progress``: the longest record's, less one."""
+    return max(len(g) for g in grounds) - 1
+
+
+def _scaled(progress: Callable[[int], None] | None, total: int, part: int):
+    """A progress callback for one part of a batch that runs in parts one after another:
+    each part is told all ``total`` steps and passes on ``part`` of them, pro rata (whole
+    numbers; the parts' ``part`` add up to ``total``, so the bar ends where it did)."""
+    if progress is None:
+        return None
+    seen = [0, 0]  # steps told, steps passed on
+
+    def tell(k: int) -> None:
+        seen[0] += k
+        now = seen[0] * part // total if total else part
+        if now > seen[1]:
+            progress(now - seen[1])
+            seen[1] = now
+    return tell
 
 
 def _beyond_stroke(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -42,6 +42,7 @@ an integer number of control steps (the controller sees y(t − delay·dt)).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -86,22 +87,32 @@ class ObservationLayout:
         if len(set(self.fields)) != len(self.fields):
             raise ValueError(f"observation fields repeat: {self.fields}")
 
-    @property
-    def slices(self) -> dict[str, slice]:
-        out, o = {}, 0
+    # the layout is immutable: what follows from the fields is worked out once (cached in
+    # the instance's __dict__; the arrays handed out are read-only)
+    @cached_property
+    def _spans(self) -> tuple[tuple[str, slice], ...]:
+        out, o = [], 0
         for f in self.fields:
             n = len(_SCALES[f])
-            out[f] = slice(o, o + n)
+            out.append((f, slice(o, o + n)))
             o += n
-        return out
+        return tuple(out)
 
     @property
+    def slices(self) -> dict[str, slice]:
+        """Where each field lies in the observation (a fresh dict)."""
+        return dict(self._spans)
+
+    @cached_property
     def size(self) -> int:
         return sum(len(_SCALES[f]) for f in self.fields)
 
-    @property
+    @cached_property
     def scale(self) -> np.ndarray:
-        return np.concatenate([_SCALES[f] for f in self.fields]) if self.fields else np.zeros(0)
+        """Each element's scale (size,), read-only (:data:`FIELD_SCALES`, :data:`STATE_FIELDS`)."""
+        out = np.concatenate([_SCALES[f] for f in self.fields]) if self.fields else np.zeros(0)
+        out.setflags(write=False)
+        return out
 
     @property
     def sensor_fields(self) -> tuple[str, ...]:
@@ -130,10 +141,17 @@ class ObservationLayout:
                                       dtype=np.int64)
         return take(self.sensor_fields), take(self.state_fields)
 
-    def physical(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        """Unscale an observation (…, size) into physical fields (…, n)."""
+    def physical(self, obs: np.ndarray, fields: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """Unscale an observation (…, size) into physical fields (…, n): every field, or
+        those named in ``fields`` (each must be in the layout)."""
         obs = np.asarray(obs, dtype=float)
-        return {f: obs[..., s] * _SCALES[f] for f, s in self.slices.items()}
+        if fields is None:
+            return {f: obs[..., s] * _SCALES[f] for f, s in self._spans}
+        spans = dict(self._spans)
+        missing = [f for f in fields if f not in spans]
+        if missing:
+            raise ValueError(f"physical: field(s) {missing} are not in the layout {self.fields}")
+        return {f: obs[..., spans[f]] * _SCALES[f] for f in fields}
 
     def raw(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray) -> np.ndarray:
         """Physical measurement vector(s) from response sample(s) y (…, N_OUTPUTS)."""

@@ -15,9 +15,10 @@ import numpy as np
 from ..criteria.indices import ResponsePeaks
 from ..plant.damper import W_STEP
 from ..plant.model import N_DEVICES, BuildingModel
-from ..plant.observation import OBS_BOUND, Sensors, source_index
+from ..plant.observation import OBS_BOUND, STATE_FIELDS, ObservationLayout, Sensors, source_index
 from ..criteria.running import N_ACC, observe_lanes, observe_lanes_parallel, peaks_from_running
 from .actuators import Actuators
+from .open_loop import run_open_loop_peaks
 from .simulation import DT, N_SUB, Simulator, padded_grounds, policy_commands, report_progress
 
 
@@ -26,18 +27,31 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
                     sensors: Sensors | None = None, dt: float = DT, n_sub: int = N_SUB,
                     w_step: float = W_STEP, rng: np.random.Generator | None = None,
                     progress: Callable[[int], None] | None = None,
-                    actuators: Actuators | None = None) -> list[ResponsePeaks]:
+                    actuators: Actuators | None = None,
+                    layout: ObservationLayout | None = None,
+                    normalisers: list[ResponsePeaks] | None = None) -> list[ResponsePeaks]:
     """Peaks of every lane (one record each) under ``policy(obs (L, n)) -> (L, 16)``.
+
+    ``layout``: the policy's whole observation layout when it holds state fields
+    (``elapsed_time``, ``objective_peaks`` …, :data:`..plant.observation.STATE_FIELDS`):
+    they are filled in as the env fills them (:func:`..criteria.objective.fill_observation`;
+    the record's whole length as N, its last sample as the end), the objective fields
+    against ``normalisers`` (each lane's uncontrolled peaks; required for them).
 
     Same stepping, observation and command conventions as ``simulate_batch``; lanes past
     their record's end are frozen. ``progress(n)`` is called every 500 steps.
     ``actuators``: latency and device faults between the commands and the plant
     (:class:`.actuators.Actuators` for L lanes; None: commands reach the plant as given).
     """
+    if (policy is None or not model.with_devices) and (actuators is None or actuators.passthrough):
+        # zero commands, nothing observed: the compiled open-loop run, the same peaks bit for bit
+        return run_open_loop_peaks(model, grounds, None, dt=dt, n_sub=n_sub, w_step=w_step,
+                                   progress=progress)
     G, lengths = padded_grounds(grounds, "run_peaks_batch")
     n_max, L = G.shape[:2]
     sim = Simulator(model, L, dt, n_sub, w_step)
     sensors = sensors or Sensors()
+    state = _StateFields(layout, normalisers, lengths) if layout is not None and layout.state_fields else None
     sensors.reset()
     layout = sensors.layout
     src = source_index(layout)
@@ -57,7 +71,7 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
         if actuators.passthrough:
             actuators = None
     for k in range(n_max):
-        y = sim.outputs()
+        y = sim.outputs(active)  # a lane past its record's end keeps its last sample
         observe = observe_lanes_parallel if sim.parallel else observe_lanes  # the step's choice
         bad = observe(y, G[k], sim.u, first, active, acc, norm, weights, dt, terms, reward,
                       src, inv_scale, OBS_BOUND, obs)
@@ -70,11 +84,43 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
             break
         if controlled:
             o = obs if sensors.passthrough else sensors.postprocess(obs.copy(), rng)
-            policy_commands(policy, o.astype(np.float32), cmd, k)
+            o = o.astype(np.float32) if state is None else state.fill(o, acc, k)
+            policy_commands(policy, o, cmd, k)
         np.less(k + 1, lengths, out=active)
         sim.step(cmd if actuators is None else actuators.apply(cmd, k, sim), G[k], G[k + 1], active)
         report_progress(progress, k, n_max)
     return [peaks_from_running(acc[i]) for i in range(L)]
+
+
+class _StateFields:
+    """The state fields of a whole observation ``layout`` for :func:`run_peaks_batch`."""
+
+    def __init__(self, layout: ObservationLayout, normalisers: list[ResponsePeaks] | None,
+                 lengths: np.ndarray) -> None:
+        from ..criteria.objective import state_codes
+        from ..criteria.running import normaliser
+
+        if any(f.startswith("objective_") for f in layout.state_fields) and normalisers is None:
+            raise ValueError(f"the observation's fields {layout.state_fields} need the lanes' "
+                             "uncontrolled peaks (normalisers=)")
+        self.codes = state_codes(layout.state_fields)
+        self.at_sensor, self.at_state = layout.positions()
+        L = len(lengths)
+        self.norm = (np.array([normaliser(u) for u in normalisers]) if normalisers is not None
+                     else np.ones((L, 8)))
+        self.n_total = np.asarray(lengths, dtype=float)
+        self.end = np.asarray(lengths, dtype=np.int64) - 1
+        self.out = np.empty((L, layout.size), dtype=np.float32)
+        self.k = np.zeros(L, dtype=np.int64)
+
+    def fill(self, sensor_obs: np.ndarray, acc: np.ndarray, k: int) -> np.ndarray:
+        from ..criteria.objective import fill_observation
+
+        self.k[:] = np.minimum(k, self.end)  # a lane past its record's end stays at its end
+        fill_observation(self.codes, self.at_sensor, self.at_state, sensor_obs, acc, self.norm,
+                         self.n_total, self.k, self.end, DT, STATE_FIELDS["elapsed_time"][0],
+                         OBS_BOUND, self.out)
+        return self.out.copy()
 
 
 def uncontrolled_running_peaks(model: BuildingModel, grounds: list[np.ndarray], *, dt: float = DT,

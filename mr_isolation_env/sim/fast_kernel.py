@@ -134,6 +134,16 @@ def _outputs_lanes_modal(qf, zb, r, Cb, Cm, rows_m, Dr, y):
             y[l, rows_m[a]] += acc
 
 
+def _outputs_active_lanes(qf, zb, r, Cb, Cm, rows_m, Dr, y, active):
+    """:func:`outputs_lanes_modal` for the lanes where ``active`` is set, one lane at a time
+    (the same compiled function on one-lane slices: the same samples to the bit); the other
+    lanes' rows of ``y`` are left as they are (a frozen lane's sample does not change)."""
+    for l in prange(qf.shape[0]):
+        if active[l]:
+            s = slice(l, l + 1)
+            outputs_lanes_modal(qf[s], zb[s], r[s], Cb, Cm, rows_m, Dr, y[s])
+
+
 def modal_output_rows(C: np.ndarray) -> np.ndarray:
     """Real (rows, 54) matrix R with R·q_f = 2 Re(C q) for q_f = q viewed as (Re, Im) pairs."""
     out = np.empty((C.shape[0], 2 * C.shape[1]))
@@ -149,3 +159,7 @@ step_lanes_modal_parallel = njit(cache=True, parallel=True)(
 outputs_lanes_modal = njit(cache=True, fastmath=FASTMATH)(_outputs_lanes_modal)
 outputs_lanes_modal_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(
     renamed(_outputs_lanes_modal, "_outputs_lanes_modal_parallel"))
+# not fast-math themselves: they only call the output kernel, which keeps its own flags
+outputs_active_lanes = njit(cache=True)(_outputs_active_lanes)
+outputs_active_lanes_parallel = njit(cache=True, parallel=True)(
+    renamed(_outputs_active_lanes, "_outputs_active_lanes_parallel"))

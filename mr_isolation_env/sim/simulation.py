@@ -20,6 +20,8 @@ from .fast_kernel import (
     ModalPlant,
     modal_output_rows,
     modal_plant,
+    outputs_active_lanes,
+    outputs_active_lanes_parallel,
     outputs_lanes_modal,
     outputs_lanes_modal_parallel,
     step_lanes_modal,
@@ -150,12 +152,20 @@ class Simulator:
                        self._Phi, self._Gg, self._Gf, self._P, self._p, self._decay,
                        self._decay_step_half, self.n_sub, self.model.with_devices, self.w_step)
 
-    def outputs(self) -> np.ndarray:
-        """Current response samples (L, N_OUTPUTS); a view overwritten by the next call."""
+    def outputs(self, active: np.ndarray | None = None) -> np.ndarray:
+        """Current response samples (L, N_OUTPUTS); a view overwritten by the next call.
+
+        ``active`` (L,) bool: form only these lanes' samples, leaving the other rows as the
+        last call left them — right for lanes frozen (not stepped) since that call."""
         if self.fast:
-            outputs_modal = outputs_lanes_modal_parallel if self.parallel else outputs_lanes_modal
-            outputs_modal(self._qf, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
-                          self._Dr, self._y)
+            if active is None or active.all():
+                outputs_modal = outputs_lanes_modal_parallel if self.parallel else outputs_lanes_modal
+                outputs_modal(self._qf, self._zb, self.r, self._Cb, self._Cm, self._rows_m,
+                              self._Dr, self._y)
+            else:
+                some = outputs_active_lanes_parallel if self.parallel else outputs_active_lanes
+                some(self._qf, self._zb, self.r, self._Cb, self._Cm, self._rows_m, self._Dr,
+                     self._y, active)
         else:
             outputs_lanes(self._z, self.r, self._Cz, self._Dr, self._y)
         return self._y

@@ -114,3 +114,16 @@ def env_step_reward(state, so, consts, co, rows_m, env, eo, src, action, ground,
         reward -= w_val[0] - before
     iso = _part(env, eo, 3)[2] * _part(env, eo, 1)[2]
     return status, reward, iso
+
+
+def direct_entry(dispatcher, args: tuple):
+    """The compiled entry point of a numba ``dispatcher`` for the types of ``args``
+    (compiled or loaded from the cache if needed): calling it skips numba's type dispatch,
+    ~0.5 µs of the 19-argument :func:`env_step_reward`. It checks no types: pass only
+    arguments of exactly these types (same dtypes, dimensions, layouts, writability).
+    Returns the dispatcher itself where numba does not expose the overload."""
+    try:
+        sig = tuple(dispatcher.typeof_pyval(x) for x in args)
+        return dispatcher.compile(sig)
+    except Exception:  # pragma: no cover - a numba without these internals
+        return dispatcher
