@@ -388,7 +388,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--objective", choices=OBJECTIVES, default="classical",
                     help="classical: J3/J4/J5 relative to the best classical controller on the same "
                          "cases (O2); targets: the fixed targets 0.55/0.85/0.90 (O1)")
+    ap.add_argument("--combine", nargs="+", default=None, metavar="JSON",
+                    help="no search: combine the result JSONs of seeds run apart into --out")
     a = ap.parse_args(argv)
+    if a.combine:
+        if not a.out:
+            ap.error("--combine needs --out")
+        best = combine_seeds([json.loads(Path(f).read_text()) for f in a.combine])
+        write_result(a.out, best)
+        print(f"shipped seed {best['provenance']['seed']} (best validation) to {a.out}")
+        return 0
     start = load_result(a.x0_from)["params"] if a.x0_from else None  # its weights and settings
     command = "python -m agents.search " + " ".join(sys.argv[1:] if argv is None else argv)
     results = []
@@ -410,18 +419,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         if a.runs_dir:
             Path(a.runs_dir).mkdir(parents=True, exist_ok=True)
             write_result(Path(a.runs_dir) / f"seed{s}.json", r)
-    best = min(results, key=lambda r: r["provenance"]["val_score"])
-    if len(results) > 1:
-        best["seeds"] = {"seeds": [r["provenance"]["seed"] for r in results],
-                         "val_score": [r["provenance"]["val_score"] for r in results],
-                         "benchmark": {k: [r["benchmark"][k] for r in results] for k in J_NAMES}}
-        for k in J_NAMES:
-            m, lo, hi = t_interval(best["seeds"]["benchmark"][k])
-            print(f"{k}: mean {m:.3f}  95% t-interval [{lo:.3f}, {hi:.3f}]")
+    best = combine_seeds(results)
     if a.out:
         write_result(a.out, best)
         print(f"shipped seed {best['provenance']['seed']} (best validation) to {a.out}")
     return 0
+
+
+def combine_seeds(results: Sequence[Mapping[str, Any]], log: Callable[[str], None] | None = print) -> dict[str, Any]:
+    """The seed with the best validation score, with every seed's validation score and
+    benchmark means beside it (``"seeds"``) when there are several; ``log`` gets the
+    per-index mean and t-interval over seeds."""
+    if not results:
+        raise ValueError("no search results to combine")
+    seeds = [r["provenance"]["seed"] for r in results]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds repeat among the results: {seeds}")
+    missing = [r["provenance"]["seed"] for r in results if "benchmark" not in r]
+    if missing:
+        raise ValueError(f"results of seed(s) {missing} have no benchmark means (run through main)")
+    best = dict(min(results, key=lambda r: r["provenance"]["val_score"]))
+    if len(results) > 1:
+        best["seeds"] = {"seeds": seeds,
+                         "val_score": [r["provenance"]["val_score"] for r in results],
+                         "benchmark": {k: [r["benchmark"][k] for r in results] for k in J_NAMES}}
+        for k in J_NAMES:
+            m, lo, hi = t_interval(best["seeds"]["benchmark"][k])
+            if log:
+                log(f"{k}: mean {m:.3f}  95% t-interval [{lo:.3f}, {hi:.3f}]")
+    return best
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 WEIGHTS = {"J3": 1 / 3, "J4": 1 / 3, "J5": 1 / 3}
 SHOWN = ("J3", "J4", "J5")
 #: the recommended form: per-direction blend between the thesis controller and agent:cmaes
+#: (``--base``/``--target`` choose others; the module-level names are the defaults)
 BASE, TARGET = "hierarchical", "agent:cmaes"
 FORM = f"blend:{BASE}+{TARGET}"
 #: the constant-action grid (blend weights w per direction)
@@ -51,7 +52,7 @@ CLASSICAL = ("hierarchical", "clipped-optimal")
 
 
 def study_spec(algo: str, end_of_record: str = "truncate", time_field: bool = True,
-               action_repeat: int = 100):
+               action_repeat: int = 100, base: str = BASE, target: str = TARGET):
     """The agent of the study: blend (per direction) of hierarchical and agent:cmaes, held
     ``action_repeat`` control steps (100: 0.5 s), observing the base states and device forces
     (+ ``elapsed_time`` when ``time_field``), rewarded by the negative increment of
@@ -59,7 +60,7 @@ def study_spec(algo: str, end_of_record: str = "truncate", time_field: bool = Tr
     from agents.spec import AgentSpec
 
     obs = ("base_disp", "base_vel", "force") + (("elapsed_time",) if time_field else ())
-    return AgentSpec(algorithm=algo, observation=obs, action="blend", base=BASE, target=TARGET,
+    return AgentSpec(algorithm=algo, observation=obs, action="blend", base=base, target=target,
                      action_repeat=action_repeat, reward_weights=dict(WEIGHTS),
                      env_extra={"end_of_record": end_of_record})
 
@@ -72,7 +73,8 @@ def _train_one(job: dict[str, Any]) -> dict[str, Any]:
     meta = out / "agent.json"
     if meta.is_file() and json.loads(meta.read_text()).get("status") == "done":
         return {"out": str(out), "skipped": True}
-    spec = study_spec(job["algo"], job["end_of_record"], job["time_field"], job["action_repeat"])
+    spec = study_spec(job["algo"], job["end_of_record"], job["time_field"], job["action_repeat"],
+                      job["base"], job["target"])
     hp = ROOT / "agents" / "hyperparams" / f"{job['algo']}_blend.yml"
     t0 = time.perf_counter()
     res = train(spec, int(job["steps"] / spec.action_repeat), out=out, seed=job["seed"],
@@ -88,16 +90,16 @@ def _curves(run: Path) -> list[dict[str, Any]]:
     return [{**p, "env_steps": p["timesteps"] * k} for p in meta["learning_curve"]]
 
 
-def _validation_controls(cache: Path) -> dict[str, Any]:
+def _validation_controls(cache: Path, form: str) -> dict[str, Any]:
     """Best constant (grid) and the classical controllers on validation, cached in ``cache``."""
-    if cache.is_file():
+    if cache.is_file() and json.loads(cache.read_text()).get("form") == form:
         return json.loads(cache.read_text())
     from agents.constant import constant_grid, score_of
     from agents.search import CaseSet
     from mr_isolation_env.atomic import write_text_atomic
 
     cases = CaseSet("out-of-sample-val")
-    grid = constant_grid(FORM, GRID, weights=WEIGHTS, cases=cases)
+    grid = constant_grid(form, GRID, weights=WEIGHTS, cases=cases)
     ref = cases.reference()
     from mr_isolation_env.criteria.indices import J_NAMES
 
@@ -105,7 +107,7 @@ def _validation_controls(cache: Path) -> dict[str, Any]:
     for p, name in enumerate(CLASSICAL):
         means = {j: float(v) for j, v in zip(J_NAMES, ref[p].mean(axis=0))}
         classical[name] = {"J": means, "score": score_of(means, WEIGHTS)}
-    out = {"best_constant": grid["best"], "grid": grid["points"], "classical": classical}
+    out = {"form": form, "best_constant": grid["best"], "grid": grid["points"], "classical": classical}
     write_text_atomic(cache, json.dumps(out, indent=1) + "\n")
     return out
 
@@ -130,7 +132,7 @@ def _benchmark(runs: dict[str, list[Path]], best_name: str, cache: Path):
     return df
 
 
-def _figure(path: Path, curves: dict[str, list[list[dict]]], controls: dict[str, Any]) -> None:
+def _figure(path: Path, curves: dict[str, list[list[dict]]], controls: dict[str, Any], form: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -153,13 +155,13 @@ def _figure(path: Path, curves: dict[str, list[list[dict]]], controls: dict[str,
     for ax, j in zip(axes, SHOWN):
         ax.axhline(best["J"][j], color="C3", ls="-.", label=f"best constant ({best['name'].split('@')[1]})")
         ax.axhline(controls["classical"]["hierarchical"]["J"][j], color="k", ls="--",
-                   label="hierarchical (= blend w = 0)")
+                   label="hierarchical")
         ax.axhline(controls["classical"]["clipped-optimal"]["J"][j], color="k", ls=":", label="clipped-optimal")
         ax.set_title(f"validation {j} (14 cases)")
         ax.set_xlabel("env steps (0.005 s)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"{FORM}, per direction, hold 0.5 s; the first point of each curve is the agent's start",
+    fig.suptitle(f"{form}, per direction, hold 0.5 s; the first point of each curve is the agent's start",
                  fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -167,14 +169,14 @@ def _figure(path: Path, curves: dict[str, list[list[dict]]], controls: dict[str,
 
 
 def _report(runs: dict[str, list[Path]], curves, controls, df, timings, figure: Path,
-            command: str) -> str:
+            command: str, form: str) -> str:
     import numpy as np
 
     from mr_isolation_env.evaluation.comparison import paired_comparison, seed_summary, summary_markdown
 
     best_name = controls["best_constant"]["name"]
     groups = {algo: [f"{algo}/s{i}" for i in range(len(rs))] for algo, rs in runs.items() if rs}
-    lines = [f"# Learning study: SB3 on `{FORM}`", "",
+    lines = [f"# Learning study: SB3 on `{form}`", "",
              f"Produced by `{command}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}).",
              f"Figure: [{figure.name}](figures/{figure.name}).", "",
              "## Validation (`out-of-sample-val`, 14 cases): start, selected, controls", "",
@@ -230,6 +232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--eval-every", type=float, default=2e5, help="env steps between validations")
     ap.add_argument("--action-repeat", type=int, default=100)
     ap.add_argument("--end-of-record", choices=("truncate", "terminate"), default="truncate")
+    ap.add_argument("--base", default=BASE, help="the blend's policy at w = 0")
+    ap.add_argument("--target", default=TARGET, help="the blend's policy at w = 1")
     ap.add_argument("--no-time", action="store_true", help="leave elapsed_time out of the observation")
     ap.add_argument("--runs-dir", type=Path, default=ROOT / "runs" / "study")
     ap.add_argument("--tag", default="main", help="sub-folder of this arm under --runs-dir")
@@ -242,15 +246,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     arm = a.runs_dir / a.tag
     jobs = [{"algo": algo, "seed": s, "steps": a.steps, "eval_every": a.eval_every,
              "end_of_record": a.end_of_record, "time_field": not a.no_time,
-             "action_repeat": a.action_repeat, "out": str(arm / f"{algo}-s{s}"), "command": command}
+             "action_repeat": a.action_repeat, "out": str(arm / f"{algo}-s{s}"), "command": command,
+             "base": a.base, "target": a.target}
             for algo in a.algos for s in a.seeds]
     with ProcessPoolExecutor(max_workers=max(1, a.workers)) as pool:
         timings = [t for t in pool.map(_train_one, jobs) if not t.get("skipped")]
     runs = {algo: [arm / f"{algo}-s{s}" for s in a.seeds] for algo in a.algos}
     curves = {algo: [_curves(r) for r in rs] for algo, rs in runs.items()}
     os.environ.setdefault("MR_ISOLATION_THREADS", "1") if a.workers > 1 else None
-    controls = _validation_controls(a.runs_dir / "validation_controls.json")
-    _figure(a.figure, curves, controls)
+    form = f"blend:{a.base}+{a.target}"
+    slug = "" if form == FORM else "_" + "".join(c if c.isalnum() else "-" for c in form)
+    controls = _validation_controls(a.runs_dir / f"validation_controls{slug}.json", form)
+    _figure(a.figure, curves, controls, form)
     if a.no_benchmark:
         for algo, cs in curves.items():
             for i, c in enumerate(cs):
@@ -260,7 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     df = _benchmark(runs, controls["best_constant"]["name"], arm / "benchmark.csv")
     from mr_isolation_env.atomic import write_text_atomic
 
-    text = _report(runs, curves, controls, df, timings, a.figure, command)
+    text = _report(runs, curves, controls, df, timings, a.figure, command, form)
     write_text_atomic(a.report, text)
     print(text)
     return 0

@@ -173,3 +173,29 @@ def test_shipped_agent_reproduces_its_benchmark_numbers():
     assert len(df) == 14
     for k in ("J3", "J4", "J5"):
         assert df[k].mean() == pytest.approx(data["benchmark"][k], abs=0.005), k
+
+
+def test_seeds_run_apart_combine_like_one_run(tmp_path):
+    """``--combine``: the best seed by validation, every seed's numbers beside it."""
+    from agents.search import combine_seeds, main
+
+    base = load_result(SHIPPED)
+    runs = []
+    for seed, score in ((0, 1.5), (1, 1.2), (2, 1.4)):
+        r = json.loads(json.dumps(base))
+        r["provenance"]["seed"], r["provenance"]["val_score"] = seed, score
+        r["benchmark"] = {k: 0.1 * (seed + 1) for k in J_NAMES}
+        path = tmp_path / f"seed{seed}.json"
+        path.write_text(json.dumps(r))
+        runs.append(path)
+    assert main(["--combine", *map(str, runs), "--out", str(tmp_path / "best.json")]) == 0
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert best["provenance"]["seed"] == 1
+    assert best["seeds"]["seeds"] == [0, 1, 2] and best["seeds"]["val_score"] == [1.5, 1.2, 1.4]
+    assert best["seeds"]["benchmark"]["J3"] == pytest.approx([0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="repeat"):
+        combine_seeds([json.loads(runs[0].read_text())] * 2, log=None)
+    no_bench = json.loads(runs[0].read_text())
+    del no_bench["benchmark"]
+    with pytest.raises(ValueError, match="no benchmark"):
+        combine_seeds([no_bench], log=None)

@@ -147,11 +147,16 @@ class ObservationLayout:
         obs = np.asarray(obs, dtype=float)
         if fields is None:
             return {f: obs[..., s] * _SCALES[f] for f, s in self._spans}
-        spans = dict(self._spans)
-        missing = [f for f in fields if f not in spans]
-        if missing:
-            raise ValueError(f"physical: field(s) {missing} are not in the layout {self.fields}")
-        return {f: obs[..., spans[f]] * _SCALES[f] for f in fields}
+        spans = self._span_of
+        try:
+            return {f: obs[..., spans[f]] * _SCALES[f] for f in fields}
+        except KeyError:
+            missing = [f for f in fields if f not in spans]
+            raise ValueError(f"physical: field(s) {missing} are not in the layout {self.fields}") from None
+
+    @cached_property
+    def _span_of(self) -> dict[str, slice]:
+        return dict(self._spans)
 
     def raw(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray) -> np.ndarray:
         """Physical measurement vector(s) from response sample(s) y (…, N_OUTPUTS)."""

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -101,15 +102,20 @@ def run_open_loop_peaks(model: BuildingModel, grounds: list[np.ndarray], command
     weights = np.zeros(9)
     bad_at = np.full(L, -1, dtype=np.int64)
     lengths = lengths.astype(np.int64)
-    kernel = open_loop_lanes_parallel if threads() > 1 and L > 1 else open_loop_lanes
-    if kernel is open_loop_lanes_parallel:
+    parallel = threads() > 1 and L > 1
+    kernel = open_loop_lanes_parallel if parallel else open_loop_lanes
+    if parallel:
         use_threads(threads())
     for k0 in range(0, n_max, BLOCK_STEPS):
         k1 = min(k0 + BLOCK_STEPS, n_max)
-        kernel(k0, k1, lengths, G, cmd, sim._q, sim._qf, sim._zb, sim.w, sim.u, sim.r, sim._cache,
-               sim._y, acc, norm, weights, dt, terms, reward, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb,
-               sim._P, sim._p, sim._decay, sim._decay_step_half, sim.n_sub,
-               sim.model.with_devices, sim.w_step, sim._Cb, sim._Cm, sim._rows_m, sim._Dr, bad_at)
+        # lanes handed out one at a time: records end at different steps, and a thread
+        # held up by another process does not hold up the lanes it has not started
+        with numba.parallel_chunksize(1 if parallel else 0):
+            kernel(k0, k1, lengths, G, cmd, sim._q, sim._qf, sim._zb, sim.w, sim.u, sim.r,
+                   sim._cache, sim._y, acc, norm, weights, dt, terms, reward, m.lam_h, m.Gg, m.Gf,
+                   m.Vb, m.Gfb, sim._P, sim._p, sim._decay, sim._decay_step_half, sim.n_sub,
+                   sim.model.with_devices, sim.w_step, sim._Cb, sim._Cm, sim._rows_m, sim._Dr,
+                   bad_at)
         if np.any(bad_at >= 0):
             sim.check_finite()
             raise FloatingPointError(f"non-finite response at step {int(bad_at[bad_at >= 0].min())}")
