@@ -27,10 +27,7 @@ from __future__ import annotations
 
 import importlib
 import json
-import os
-import pickle
 import re
-import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
@@ -38,13 +35,14 @@ from typing import Any, Callable
 import numpy as np
 
 from .interface import AgentInterface
-from .safe_files import load_model, load_normalizer, normalizer_path, normalizer_state, save_normalizer
+from .predict import Predictor
+from .safe_files import (ALLOW_PICKLE_ENV, load_model, load_normalizer, load_pickled_normalizer,
+                         normalizer_path, normalizer_state, pickle_allowed, save_normalizer)
 from .spec import AgentSpec
 from .zoo import algorithm_class
 
 META = "agent.json"
 #: the environment variable that lets the CLI load old pickled runs ("1")
-ALLOW_PICKLE_ENV = "MR_ISOLATION_ALLOW_PICKLE"
 #: a shipped agent's name: NAME or FOLDER/NAME
 _NAME = re.compile(r"[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)?")
 
@@ -120,15 +118,14 @@ class AgentPolicy:
                 raise ValueError(f"{name}: trained with {key}={getattr(spec, key)!r}, the env has "
                                  f"{key}={have!r}")
         self.normalizer = normalizer
-        self._recurrent = hasattr(model.policy, "lstm_actor") or "Lstm" in type(model.policy).__name__
+        self._predict = Predictor(model, torch_threads)
         self.reset(1)
 
     def reset(self, n_lanes: int = 1) -> None:
         self.interface.reset(n_lanes)
         self._held = np.zeros((n_lanes, self.interface.action_size))
         self._k = 0
-        self._state = None
-        self._start = np.ones(n_lanes, dtype=bool)
+        self._predict.reset(n_lanes)
 
     def _normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.normalizer is None:
@@ -142,22 +139,7 @@ class AgentPolicy:
             self.reset(env_obs.shape[0])
         agent_obs = self.interface.observe(env_obs)
         if self._k % self.spec.action_repeat == 0:
-            x = self._normalize(agent_obs)
-            import torch
-
-            threads = torch.get_num_threads()
-            if threads != self.torch_threads:
-                torch.set_num_threads(self.torch_threads)
-            try:
-                if self._recurrent:
-                    a, self._state = self.model.predict(x, state=self._state, episode_start=self._start,
-                                                        deterministic=True)
-                    self._start[:] = False
-                else:
-                    a, _ = self.model.predict(x, deterministic=True)
-            finally:
-                if threads != self.torch_threads:
-                    torch.set_num_threads(threads)
+            a = self._predict(self._normalize(agent_obs))
             self._held = self.interface.smooth(a)
         self._k += 1
         v = self.interface.commands(self._held)
@@ -168,7 +150,7 @@ class AgentPolicy:
         action form): their history, filter and estimators restart; a recurrent state too.
         The action-repeat phase is shared by all lanes."""
         self.interface._clear(np.asarray(lanes, dtype=bool))
-        self._start[np.asarray(lanes, dtype=bool)] = True
+        self._predict.start[np.asarray(lanes, dtype=bool)] = True
 
     __call__ = act
 
@@ -198,21 +180,6 @@ def read_meta(meta_path: Path) -> tuple[dict[str, Any], AgentSpec]:
     return meta, spec
 
 
-def _allow_pickle(allow_pickle: bool | None) -> bool:
-    return os.environ.get(ALLOW_PICKLE_ENV, "") == "1" if allow_pickle is None else bool(allow_pickle)
-
-
-def _load_pickled(path: Path) -> Any:
-    warnings.warn(f"{path}: unpickling an old run's normaliser ({ALLOW_PICKLE_ENV}=1 / allow_pickle=True); "
-                  "this runs any code the file holds — load only runs you trust, and convert them "
-                  "with agents.loading.convert_pickled_run", UserWarning, stacklevel=3)
-    try:
-        with open(path, "rb") as f:
-            return pickle.load(f)  # noqa: S301 - explicit, documented opt-in
-    except Exception as exc:  # noqa: BLE001 - unpickling raises anything
-        raise ValueError(f"{path}: not a loadable pickled normaliser ({type(exc).__name__}: {exc})") from None
-
-
 def load_run(path: str | Path, allow_pickle: bool | None = None) -> tuple[Any, AgentSpec, Any, dict[str, Any]]:
     """(model, spec, normaliser or None, metadata) of a trained run or model zip.
 
@@ -229,13 +196,13 @@ def load_run(path: str | Path, allow_pickle: bool | None = None) -> tuple[Any, A
     if norm_path is not None and norm_path.suffix == ".npz":
         normalizer = load_normalizer(norm_path)
     elif norm_path is not None:
-        if not _allow_pickle(allow_pickle):
+        if not pickle_allowed(allow_pickle):
             raise ValueError(f"{norm_path}: a pickled normaliser (a run saved before pickle-free loading); "
                              "unpickling can run code from the file, so it is refused. If you trust the "
                              f"run, set {ALLOW_PICKLE_ENV}=1 (or allow_pickle=True), or convert it once: "
                              f"python -c \"from agents.loading import convert_pickled_run; "
                              f"convert_pickled_run('{meta_path.parent}')\"")
-        normalizer = _load_pickled(norm_path)
+        normalizer = load_pickled_normalizer(norm_path)
         normalizer.training = False
     elif meta.get("normalize"):
         raise ValueError(f"{meta_path.parent}: trained with VecNormalize but its statistics "
@@ -260,7 +227,7 @@ def convert_pickled_run(folder: str | Path) -> list[Path]:
     folder = Path(folder)
     written = []
     for pkl in sorted([*folder.glob("*vecnormalize*.pkl"), *folder.glob("checkpoints/*vecnormalize*.pkl")]):
-        norm = _load_pickled(pkl)
+        norm = load_pickled_normalizer(pkl)
         if pkl.parent.name == "checkpoints":
             dest = normalizer_path(pkl.with_name(pkl.stem.replace("model_vecnormalize_", "model_", 1) + ".zip"))
         else:

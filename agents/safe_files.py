@@ -43,6 +43,36 @@ NORM_FORMAT = 1
 MIN_SB3 = (2, 8)
 
 
+#: the environment variable that opts in to unpickling (docs/trust.md)
+ALLOW_PICKLE_ENV = "MR_ISOLATION_ALLOW_PICKLE"
+
+
+def pickle_allowed(allow_pickle: bool | None) -> bool:
+    """``allow_pickle`` if given, else whether ``MR_ISOLATION_ALLOW_PICKLE=1`` is set."""
+    import os
+
+    return os.environ.get(ALLOW_PICKLE_ENV, "") == "1" if allow_pickle is None else bool(allow_pickle)
+
+
+def load_pickled_normalizer(path: Path, what: str = "an old run's normaliser") -> Any:
+    """An opted-in pickled VecNormalize (frozen: ``training`` off), with a warning:
+    unpickling runs any code the file holds. ``ValueError`` if it does not load."""
+    import pickle
+    import warnings
+
+    warnings.warn(f"{path}: unpickling {what} ({ALLOW_PICKLE_ENV}=1 / allow_pickle=True); "
+                  "this runs any code the file holds — load only runs you trust, and convert them "
+                  "with agents.loading.convert_pickled_run", UserWarning, stacklevel=3)
+    try:
+        with open(path, "rb") as f:
+            norm = pickle.load(f)  # noqa: S301 - explicit, documented opt-in
+    except Exception as exc:  # noqa: BLE001 - unpickling raises anything
+        raise ValueError(f"{path}: not a loadable pickled normaliser ({type(exc).__name__}: {exc})") from None
+    if hasattr(norm, "training"):
+        norm.training = False
+    return norm
+
+
 def normalizer_path(model: Path) -> Path:
     """The normaliser file of a model zip: ``best_model.zip`` → ``best_vecnormalize.npz``,
     ``model.zip`` → ``vecnormalize.npz``, ``X.zip`` → ``X_vecnormalize.npz``."""

@@ -32,6 +32,11 @@ feature             φ_f,i
 ``lqg_force``       H((f_c,i − F_i) · F_i) · min(|f_c,i| / F_s, 3)
 ``hier``            the hierarchical controller's command (thesis ch. 4, SPEC §4) with
                     ζ = ``params["zeta_kn"]`` and the estimated absolute velocity
+``elapsed``         min(t / 30 s, 1), t the time since the law's reset (its own clock: the
+                    env's measurable ``elapsed_time`` field, clipped at 1; issue 18)
+``peak_stroke``     |d_i| / max(p_i, d_s), p_i the running peak of |d_i| since the reset
+                    (the law's own record of its measurements): near 1 when the stroke
+                    approaches the largest it has been, the quantity J3 scores
 ==================  ===================================================================
 
 H is the Heaviside step (H(0) = 0). θ = 1 on ``hier`` and 0 elsewhere is the hierarchical
@@ -58,7 +63,10 @@ from mr_isolation_env.plant.observation import ObservationLayout
 
 #: feature names in the order of the weight vector θ (see the module docstring)
 FEATURES: tuple[str, ...] = ("bias", "stroke", "velocity", "away", "away_stroke", "sky",
-                             "sky_velocity", "abs_velocity", "force", "lqg", "lqg_force", "hier")
+                             "sky_velocity", "abs_velocity", "force", "lqg", "lqg_force", "hier",
+                             "elapsed", "peak_stroke")
+#: the time scale of the ``elapsed`` feature (s): the env's ``elapsed_time`` field's
+ELAPSED_SCALE_S = 30.0
 #: feature scales: stroke d_s (m), velocity v_s (m/s), force F_s (kN)
 DEFAULT_SCALES: dict[str, float] = {"stroke_m": 0.3, "velocity_m_s": 0.5, "force_kn": 1000.0}
 #: LQG design of the ``lqg`` features (arguments of baselines.design_lqg; SI: m, -, kN, m/s²)
@@ -166,6 +174,7 @@ class StructuredPolicy(MeasuredPolicy):
         self._used = {f: bool(u) for f, u in zip(FEATURES, used)}
         sc = self.params["scales"]
         self._ds, self._vs, self._fs = sc["stroke_m"], sc["velocity_m_s"], sc["force_kn"]
+        self._dt = float(model.dt)  # s, one control step
         self._observer = self._lqg = None
         self._build_estimators()
         self.reset(self.n_members)
@@ -214,15 +223,19 @@ class StructuredPolicy(MeasuredPolicy):
             self._observer.reset(n_lanes)
         self._x = np.zeros((n_lanes, 54))
         self.last_desired_force = np.zeros((n_lanes, 16))
+        self._steps = np.zeros((n_lanes, 1))       # control steps since the reset
+        self._peak = np.zeros((n_lanes, 16))       # running peak of |d_i| (m)
 
     def reset_lanes(self, lanes: np.ndarray) -> None:
-        """Restart the estimators (observer, Kalman filter) in the lanes of the mask ``lanes``
-        (new episodes there, as in a vector env)."""
+        """Restart the estimators (observer, Kalman filter) and the law's clock and running
+        peaks in the lanes of the mask ``lanes`` (new episodes there, as in a vector env)."""
         lanes = np.asarray(lanes, dtype=bool)
         if self._observer is not None:
             self._observer.reset_lanes(lanes)
         if self._x.shape[0] == len(lanes):
             self._x[lanes] = 0.0
+            self._steps[lanes] = 0.0
+            self._peak[lanes] = 0.0
 
     def features(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """The used features (L, 16) of the current observation; advances the estimators."""
@@ -246,6 +259,12 @@ class StructuredPolicy(MeasuredPolicy):
             phi["away_stroke"] = s * ad
         if u["force"]:
             phi["force"] = np.abs(F) / self._fs
+        if u["elapsed"]:
+            phi["elapsed"] = np.broadcast_to(np.minimum(self._steps * self._dt / ELAPSED_SCALE_S, 1.0), d.shape)
+        if u["peak_stroke"]:
+            np.maximum(self._peak, np.abs(d), out=self._peak)
+            phi["peak_stroke"] = np.abs(d) / np.maximum(self._peak, self._ds)
+        self._steps += 1.0
         if self._observer is not None:
             vabs = self._observer.update(m.base_disp, m.base_vel, F)      # (L, 3)
             va = vabs @ self._P.T                                           # (L, 16)

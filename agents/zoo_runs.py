@@ -43,7 +43,6 @@ As in ``rl_zoo3.enjoy --load-best``, ``best_model.zip`` is evaluated with the ru
 
 from __future__ import annotations
 
-import os
 import re
 import warnings
 from dataclasses import dataclass
@@ -54,7 +53,9 @@ import numpy as np
 
 from mr_isolation_env import ENV_ID
 
-from .safe_files import load_model, load_normalizer, save_normalizer, normalizer_state
+from .predict import Predictor
+from .safe_files import (ALLOW_PICKLE_ENV, load_model, load_normalizer, load_pickled_normalizer,
+                         normalizer_state, pickle_allowed, save_normalizer)
 from .zoo import ALGORITHM_CLASSES, algorithm_class, kwargs_expression
 
 #: rl_zoo3's algorithm names -> the spec's (agents.zoo.ALGORITHM_CLASSES)
@@ -67,7 +68,6 @@ ACTION_WRAPPERS = {"gymnasium.wrappers.RescaleAction": ("min_action", "max_actio
 NEUTRAL_WRAPPERS = ("gymnasium.wrappers.TimeLimit", "gymnasium.wrappers.RecordEpisodeStatistics",
                     "mr_isolation_env.envs.wrappers.EpisodeCriteriaOnTruncation")
 #: the opt-in to unpickle a normaliser: the same variable as :mod:`agents.loading`'s
-ALLOW_PICKLE_ENV = "MR_ISOLATION_ALLOW_PICKLE"
 _CHECKPOINT = re.compile(r"rl_model_(\d+)_steps")
 _RUN_NAME = re.compile(r".+-v\d+_\d+")
 
@@ -293,18 +293,7 @@ def _normalizer_file(folder: Path, model: Path) -> Path:
 # -- loading -------------------------------------------------------------------------------
 def _load_pickled(path: Path) -> Any:
     """An opted-in ``vecnormalize.pkl`` (frozen), with a warning: unpickling runs code."""
-    import pickle
-
-    warnings.warn(f"{path}: unpickling an RL Zoo normaliser ({ALLOW_PICKLE_ENV}=1 / allow_pickle=True); "
-                  "this runs any code the file holds — load only runs you trust, and convert them "
-                  "with agents.loading.convert_pickled_run", UserWarning, stacklevel=3)
-    try:
-        with open(path, "rb") as f:
-            norm = pickle.load(f)  # noqa: S301 - explicit, documented opt-in
-        norm.training = False
-        return norm
-    except Exception as exc:  # noqa: BLE001 - unpickling raises anything
-        raise ValueError(f"{path}: not a loadable pickled normaliser ({type(exc).__name__}: {exc})") from None
+    return load_pickled_normalizer(path, "an RL Zoo normaliser")
 
 
 def action_chain(wrappers: tuple[tuple[str, dict[str, Any]], ...], n_obs: int) -> list[Any]:
@@ -357,7 +346,7 @@ def load_zoo_run(path: str | Path, allow_pickle: bool | None = None) -> tuple[An
     if run.normalizer is not None and run.normalizer.suffix == ".npz":
         normalizer = load_normalizer(run.normalizer)
     elif run.normalizer is not None:
-        allowed = os.environ.get(ALLOW_PICKLE_ENV, "") == "1" if allow_pickle is None else bool(allow_pickle)
+        allowed = pickle_allowed(allow_pickle)
         if not allowed:
             raise ValueError(f"{run.normalizer}: RL Zoo saves the observation statistics pickled; "
                              "unpickling can run code from the file, so it is refused. If you trust "
@@ -414,11 +403,11 @@ class ZooPolicy:
         for f in run.observation:
             self._take[own[f]] = np.arange(layout.slices[f].start, layout.slices[f].stop)
         self._actions = [w for w in reversed(chain) if hasattr(w, "action") and callable(w.action)]
-        self._recurrent = hasattr(model.policy, "lstm_actor") or "Lstm" in type(model.policy).__name__
+        self._predict = Predictor(model, torch_threads)
         self.reset(1)
 
     def reset(self, n_lanes: int = 1) -> None:
-        self._state, self._start = None, np.ones(n_lanes, dtype=bool)
+        self._predict.reset(n_lanes)
 
     def observe(self, obs: np.ndarray) -> np.ndarray:
         """The model's (normalised) observation of env observations (L, n_env)."""
@@ -426,26 +415,11 @@ class ZooPolicy:
         return x if self.normalizer is None else np.asarray(self.normalizer.normalize_obs(x), np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        import torch
-
         single = np.ndim(obs) == 1
         x = self.observe(obs)
-        if x.shape[0] != self._start.shape[0]:
+        if x.shape[0] != self._predict.start.shape[0]:
             self.reset(x.shape[0])
-        threads = torch.get_num_threads()
-        if threads != self.torch_threads:
-            torch.set_num_threads(self.torch_threads)
-        try:
-            if self._recurrent:
-                a, self._state = self.model.predict(x, state=self._state, episode_start=self._start,
-                                                    deterministic=True)
-                self._start[:] = False
-            else:
-                a, _ = self.model.predict(x, deterministic=True)
-        finally:
-            if threads != self.torch_threads:
-                torch.set_num_threads(threads)
-        a = np.asarray(a).reshape(-1, 16)
+        a = self._predict(x).reshape(-1, 16)
         for wrapper in self._actions:
             a = wrapper.action(a)
         v = np.clip(np.asarray(a, dtype=float), 0.0, 1.0)

@@ -443,17 +443,15 @@ def form_of(parsed: FormName) -> tuple[Form, np.ndarray]:
 def merge_env_configs(name: str, configs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """One env config for several inner policies: their observation fields joined, any
     other key they set must agree (``ValueError`` otherwise)."""
+    from mr_isolation_env.policy import join_env_config
+
+    def conflict(k: str, have: Any, want: Any) -> ValueError:
+        return ValueError(f"policy {name!r}: its policies need different env configs "
+                          f"({k}={have!r} and {k}={want!r})")
+
     out: dict[str, Any] = {}
     for cfg in configs:
-        for k, v in dict(cfg or {}).items():
-            if k == "observation":
-                have = list(out.get("observation", ()))
-                out["observation"] = tuple(have + [f for f in v if f not in have])
-            elif k in out and out[k] != v:
-                raise ValueError(f"policy {name!r}: its policies need different env configs "
-                                 f"({k}={out[k]!r} and {k}={v!r})")
-            else:
-                out[k] = v
+        out = join_env_config(out, cfg, conflict)
     return out
 
 

@@ -8,7 +8,7 @@ layout — never the simulator's hidden state.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -22,3 +22,22 @@ class Policy(Protocol):
     def reset(self) -> None: ...
 
     def act(self, observation: np.ndarray) -> np.ndarray: ...
+
+
+def join_env_config(base: Mapping[str, Any], extra: Mapping[str, Any] | None,
+                    conflict: Callable[[str, Any, Any], Exception],
+                    default_observation: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``base`` plus the env config keys a policy asks for (``extra``, e.g. a factory's
+    ``env_config``): observation fields are joined (``base``'s first, or
+    ``default_observation`` when it names none); any other key must agree, else
+    ``conflict(key, base's value, extra's value)`` is raised."""
+    cfg = dict(base)
+    for k, v in dict(extra or {}).items():
+        if k == "observation":
+            have = list(cfg.get("observation", default_observation))
+            cfg["observation"] = tuple(have + [f for f in v if f not in have])
+        elif k in cfg and cfg[k] != v:
+            raise conflict(k, cfg[k], v)
+        else:
+            cfg[k] = v
+    return cfg

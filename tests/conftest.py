@@ -69,3 +69,15 @@ def bench_ground(records_dir):
         return np.ascontiguousarray(get_record(name, "benchmark", records_dir).components(orientation))
 
     return ground
+
+
+@pytest.fixture()
+def restore_threads():
+    """Put the compiled kernels' thread setting back after a test that changes it."""
+    import numba
+
+    from mr_isolation_env import compiled
+
+    yield
+    compiled.set_threads(None)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)

@@ -19,10 +19,8 @@ from mr_isolation_env.sim.simulation import Simulator
 
 
 @pytest.fixture(autouse=True)
-def _restore_threads():
-    yield
-    compiled.set_threads(None)
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+def _restore_threads(restore_threads):
+    """Every test here may change the thread setting (conftest.restore_threads)."""
 
 
 @pytest.fixture(scope="module")

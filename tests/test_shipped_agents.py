@@ -36,3 +36,18 @@ def test_agent_ppo_reproduces_its_benchmark_table():
     m = df[list(J_NAMES)].mean()
     np.testing.assert_allclose([m[j] for j in J_NAMES], [entry["benchmark_mean"][j] for j in J_NAMES],
                                atol=2e-6)
+
+
+def test_agent_td3_blend_reproduces_its_recorded_cases():
+    """The learning study's shipped TD3 agent (a blend of hierarchical and agent:cmaes, an
+    inner agent resolved by name) gives the J recorded at shipping, on Erzinkan."""
+    entry = json.loads((shipped_dir() / "td3-blend.json").read_text())
+    spec = json.loads((shipped_dir() / entry["run"] / "agent.json").read_text())["spec"]
+    assert spec["action"] == "blend" and spec["target"] == "agent:cmaes"
+    assert "benchmark" not in spec["suites"] and spec["val_suite"] == "out-of-sample-val"
+    df = evaluate({"agent:td3-blend": policy_factory("agent:td3-blend")}, records=["Erzinkan"])
+    want = {(c["record"], c["orientation"]): c for c in entry["benchmark_cases"]}
+    assert len(df) == 2
+    for row in df.itertuples():
+        c = want[(row.record, row.orientation)]
+        np.testing.assert_allclose([getattr(row, j) for j in J_NAMES], [c[j] for j in J_NAMES], atol=2e-6)

@@ -199,3 +199,26 @@ def test_seeds_run_apart_combine_like_one_run(tmp_path):
     del no_bench["benchmark"]
     with pytest.raises(ValueError, match="no benchmark"):
         combine_seeds([no_bench], log=None)
+
+
+def test_history_features_are_the_laws_clock_and_running_peaks():
+    """``elapsed`` is the env's ``elapsed_time`` field (clipped at 1); ``peak_stroke`` is the
+    stroke over its running peak (at least d_s); both restart with the lane."""
+    env = make_env(suite="out-of-sample-val", observation=("base_disp", "base_vel", "force", "elapsed_time"))
+    pol = StructuredPolicy.from_env(env, {"weights": {"elapsed": 0.5, "peak_stroke": 0.5}})
+    obs, _ = env.reset(seed=0, options={"record": SHORT_VAL[0], "orientation": "FP-x/FN-y"})
+    sl = env.observation_layout.slices
+    peak = np.zeros(16)
+    for k in range(3000):
+        phi = pol.features(obs[None])
+        np.testing.assert_allclose(phi["elapsed"][0], obs[sl["elapsed_time"]][0], rtol=1e-6)
+        d = np.abs(pol.measurements(obs[None]).stroke[0])
+        peak = np.maximum(peak, d)
+        np.testing.assert_allclose(phi["peak_stroke"][0], d / np.maximum(peak, 0.3), rtol=1e-12)
+        obs, *_ = env.step(np.full(16, 0.5, dtype=np.float32))
+    assert peak.max() > 0.01  # the record moved the base
+    pol.reset_lanes(np.array([True]))
+    assert pol.features(obs[None])["elapsed"][0, 0] == 0.0
+    # the new features at weight 0 leave the law unchanged: θ_hier = 1 is the controller
+    hier = StructuredPolicy.from_env(env, {"weights": {"hier": 1.0}})
+    assert not hier._used["elapsed"] and not hier._used["peak_stroke"]

@@ -110,17 +110,13 @@ def evaluate(policies: Mapping[str, Factory], suite: str = "benchmark",
 
 def _policy_config(name: str, factory: Factory, config: Mapping[str, Any]) -> dict[str, Any]:
     """The env config one policy runs under: ``config`` plus what the factory asks for."""
-    cfg = dict(config)
-    for k, v in dict(getattr(factory, "env_config", None) or {}).items():
-        if k == "observation":
-            have = list(cfg.get("observation", DEFAULT_FIELDS))
-            cfg["observation"] = tuple(have + [f for f in v if f not in have])
-        elif k in cfg and cfg[k] != v:
-            raise ValueError(f"policy {name!r} needs env config {k}={v!r}, but the evaluation "
-                             f"sets {k}={cfg[k]!r}")
-        else:
-            cfg[k] = v
-    return cfg
+    from ..policy import join_env_config
+
+    def conflict(k: str, have: Any, want: Any) -> ValueError:
+        return ValueError(f"policy {name!r} needs env config {k}={want!r}, but the evaluation "
+                          f"sets {k}={have!r}")
+
+    return join_env_config(config, getattr(factory, "env_config", None), conflict, DEFAULT_FIELDS)
 
 
 def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks, n_sub: int,
