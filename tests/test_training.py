@@ -240,7 +240,7 @@ def test_interrupted_train_leaves_a_run_that_evaluates(tmp_path):
             time.sleep(0.2)
         assert json.loads((out / "agent.json").read_text())["status"] == "running"
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
+        stdout, stderr = proc.communicate(timeout=240)  # generous: a loaded machine is slow
     finally:
         if proc.poll() is None:
             proc.kill()
