@@ -204,11 +204,13 @@ def _report(runs: dict[str, list[Path]], curves, controls, df, timings, figure: 
         lines.append(f"* {algo}: start − selected = {gain.mean():+.4f} (seeds {', '.join(f'{g:+.4f}' for g in gain)}); "
                      f"selected score range {sel.min():.4f}–{sel.max():.4f} (width {sel.max() - sel.min():.4f}); "
                      f"best constant {b['score']:.4f}")
-    if timings:
-        lines += ["", "Training throughput (per run: env steps/s of training proper, share of that time in the env):", ""]
-        for t in timings:
-            lines.append(f"* {Path(t['out']).name}: {t.get('env_steps_per_s', '?')} env steps/s, "
-                         f"env share {t.get('env_time_share', '?')}, wall {t.get('wall_s', '?')} s")
+    lines += ["", "Training throughput (per run, from its agent.json: env steps/s of training proper, "
+              "share of that time in the env, wall time with validation):", ""]
+    for algo, rs in runs.items():
+        for r in rs:
+            m = json.loads((r / "agent.json").read_text())
+            lines.append(f"* {r.name}: {m.get('env_steps_per_s')} env steps/s, env share "
+                         f"{m.get('env_time_share')}, wall {m.get('wall_s')} s")
     controllers = [*CLASSICAL, best_name]
     summary = seed_summary(df, groups)
     lines += ["", "## Benchmark (14 cases; tested once, never trained or selected on)", "",
@@ -221,6 +223,19 @@ def _report(runs: dict[str, list[Path]], curves, controls, df, timings, figure: 
         lines.append(f"| {agent} | {ctrl} | " + " | ".join(
             f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] {int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}"
             for j in SHOWN) + " |")
+    lines += ["", "## Verdict (computed from the tables above)", ""]
+    for algo, cs in curves.items():
+        if not cs:
+            continue
+        sel = np.array([min(p["score"] for p in c) for c in cs])
+        gain = np.array([c[0]["score"] for c in cs]) - sel
+        pa = pc[pc.agent == algo].set_index(["controller", "J"])
+        clear = {c: all(pa.loc[(c, j), "high"] < 0 for j in SHOWN) for c in controllers}
+        lines.append(f"* {algo}: validation gain over the start {gain.mean():+.4f} against a seed-to-seed "
+                     f"range of {sel.max() - sel.min():.4f} ({'larger' if gain.mean() > sel.max() - sel.min() else 'not larger'}); "
+                     f"selected validation score {'below' if sel.mean() < b['score'] else 'not below'} the best constant "
+                     f"({sel.mean():.4f} against {b['score']:.4f}); on the benchmark J3, J4 and J5 all below, "
+                     "intervals clear of zero: " + ", ".join(f"{c} {'yes' if v else 'no'}" for c, v in clear.items()))
     return "\n".join(lines) + "\n"
 
 
