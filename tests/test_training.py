@@ -230,8 +230,11 @@ def test_interrupted_train_leaves_a_run_that_evaluates(tmp_path):
     cmd += ["train", "--timesteps", "10000000", "--n-envs", "2", "--no-progress", "--suites",
             "out-of-sample-val", "--record-names", SHORT, "--val-suite", "none", "--checkpoint-freq", "256",
             "--out", str(out), "--hyperparams", str(_yaml(tmp_path))]
+    # a job started in the background of a non-interactive shell inherits SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: give the child Ctrl-C back
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 300
         while not (out / "checkpoints").is_dir() or not list((out / "checkpoints").glob("*.zip")):
@@ -240,7 +243,7 @@ def test_interrupted_train_leaves_a_run_that_evaluates(tmp_path):
             time.sleep(0.2)
         assert json.loads((out / "agent.json").read_text())["status"] == "running"
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=240)  # generous: a loaded machine is slow
+        stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
