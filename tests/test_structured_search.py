@@ -164,8 +164,9 @@ def test_classical_reference_is_the_best_controller_per_index():
         search(objective_form="fixed", generations=1, log=None)
 
 
-def test_shipped_agent_reproduces_its_benchmark_numbers():
-    data = load_result(SHIPPED)
+@pytest.mark.parametrize("name", ["cmaes.json", "cmaes-classical.json"])
+def test_shipped_agent_reproduces_its_benchmark_numbers(name):
+    data = load_result(SHIPPED.with_name(name))
     assert data["provenance"]["train_suite"] == "out-of-sample-train"
     assert data["provenance"]["val_suite"] == "out-of-sample-val"
     df = evaluate({"cmaes": partial(StructuredPolicy.from_env, params=data["params"])},
@@ -173,6 +174,9 @@ def test_shipped_agent_reproduces_its_benchmark_numbers():
     assert len(df) == 14
     for k in ("J3", "J4", "J5"):
         assert df[k].mean() == pytest.approx(data["benchmark"][k], abs=0.005), k
+    if name == "cmaes-classical.json":  # (O2): no fixed targets, references of the same cases
+        assert data["provenance"]["objective_form"] == "classical"
+        assert data["seeds"]["seeds"] == [0, 1, 2]
 
 
 def test_seeds_run_apart_combine_like_one_run(tmp_path):
