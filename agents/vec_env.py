@@ -91,10 +91,11 @@ class SB3VecEnv(VecEnv):
         return self.interface.observe(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.clip(np.asarray(actions, dtype=float).reshape(self.num_envs, -1), -1.0, 1.0)
-        if self._actions.shape[1] != self.interface.action_size:
-            raise ValueError(f"actions of {self._actions.shape[1]} values per lane; the "
+        a = np.clip(np.asarray(actions, dtype=float).reshape(self.num_envs, -1), -1.0, 1.0)
+        if a.shape[1] != self.interface.action_size:  # checked before anything changes
+            raise ValueError(f"actions of {a.shape[1]} values per lane; the "
                              f"{self.agent_spec.action!r} form takes {self.interface.action_size}")
+        self._actions = a
 
     def rate_penalty(self, actions: np.ndarray) -> np.ndarray:
         """c·mean((a_t − a_t−1)²) per lane (0 on an episode's first agent step); advances

@@ -211,3 +211,20 @@ def test_a_tiny_ppo_trains_on_blend_and_loads_back(tmp_path):
     policy.reset(3)
     v = policy.act(np.zeros((3, make_env().observation_layout.size), dtype=np.float32))
     assert v.shape == (3, 16) and np.all((v >= 0) & (v <= 1))
+
+
+def test_sb3_vec_env_refuses_an_action_of_the_wrong_size_and_keeps_the_last():
+    """A wrong-size action batch names the form's size and leaves the env as it was."""
+    pytest.importorskip("stable_baselines3")
+    from agents.vec_env import SB3VecEnv
+
+    env = SB3VecEnv(2, spec=_spec(action="blend", base="hierarchical", target="agent:cmaes"), seed=0)
+    env.reset()
+    good = np.array([[0.5, -0.5], [0.0, 1.0]])
+    env.step_async(good)
+    with pytest.raises(ValueError, match="'blend' form takes 2"):
+        env.step_async(np.zeros((2, 16)))
+    np.testing.assert_array_equal(env._actions, good)
+    obs, rew, dones, infos = env.step_wait()  # the good batch still steps
+    assert obs.shape[0] == 2 and np.all(np.isfinite(rew))
+    env.close()

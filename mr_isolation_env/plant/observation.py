@@ -90,18 +90,18 @@ class ObservationLayout:
     # the layout is immutable: what follows from the fields is worked out once (cached in
     # the instance's __dict__; the arrays handed out are read-only)
     @cached_property
-    def _spans(self) -> tuple[tuple[str, slice], ...]:
-        out, o = [], 0
+    def _span_of(self) -> dict[str, slice]:
+        out, o = {}, 0
         for f in self.fields:
             n = len(_SCALES[f])
-            out.append((f, slice(o, o + n)))
+            out[f] = slice(o, o + n)
             o += n
-        return tuple(out)
+        return out
 
     @property
     def slices(self) -> dict[str, slice]:
         """Where each field lies in the observation (a fresh dict)."""
-        return dict(self._spans)
+        return dict(self._span_of)
 
     @cached_property
     def size(self) -> int:
@@ -145,18 +145,14 @@ class ObservationLayout:
         """Unscale an observation (…, size) into physical fields (…, n): every field, or
         those named in ``fields`` (each must be in the layout)."""
         obs = np.asarray(obs, dtype=float)
-        if fields is None:
-            return {f: obs[..., s] * _SCALES[f] for f, s in self._spans}
         spans = self._span_of
+        if fields is None:
+            return {f: obs[..., s] * _SCALES[f] for f, s in spans.items()}
         try:
             return {f: obs[..., spans[f]] * _SCALES[f] for f in fields}
         except KeyError:
             missing = [f for f in fields if f not in spans]
             raise ValueError(f"physical: field(s) {missing} are not in the layout {self.fields}") from None
-
-    @cached_property
-    def _span_of(self) -> dict[str, slice]:
-        return dict(self._spans)
 
     def raw(self, y: np.ndarray, ground: np.ndarray, voltage: np.ndarray) -> np.ndarray:
         """Physical measurement vector(s) from response sample(s) y (…, N_OUTPUTS)."""

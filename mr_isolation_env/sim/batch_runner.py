@@ -16,7 +16,8 @@ from ..criteria.indices import ResponsePeaks
 from ..plant.damper import W_STEP
 from ..plant.model import N_DEVICES, BuildingModel
 from ..plant.observation import OBS_BOUND, STATE_FIELDS, ObservationLayout, Sensors, source_index
-from ..criteria.running import N_ACC, observe_lanes, observe_lanes_parallel, peaks_from_running
+from ..criteria.objective import fill_observation, state_codes
+from ..criteria.running import N_ACC, normaliser, observe_lanes, observe_lanes_parallel, peaks_from_running
 from .actuators import Actuators
 from .open_loop import run_open_loop_peaks
 from .simulation import DT, N_SUB, Simulator, padded_grounds, policy_commands, report_progress
@@ -53,10 +54,10 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
     sensors = sensors or Sensors()
     state = _StateFields(layout, normalisers, lengths) if layout is not None and layout.state_fields else None
     sensors.reset()
-    layout = sensors.layout
-    src = source_index(layout)
-    inv_scale = 1.0 / layout.scale
-    obs = np.zeros((L, layout.size))
+    measured = sensors.layout  # the measured fields: what the compiled observer writes
+    src = source_index(measured)
+    inv_scale = 1.0 / measured.scale
+    obs = np.zeros((L, measured.size))
     acc = np.zeros((L, N_ACC))
     norm = np.ones((L, 8))
     terms = np.zeros((L, 9))
@@ -97,9 +98,6 @@ class _StateFields:
 
     def __init__(self, layout: ObservationLayout, normalisers: list[ResponsePeaks] | None,
                  lengths: np.ndarray) -> None:
-        from ..criteria.objective import state_codes
-        from ..criteria.running import normaliser
-
         if any(f.startswith("objective_") for f in layout.state_fields) and normalisers is None:
             raise ValueError(f"the observation's fields {layout.state_fields} need the lanes' "
                              "uncontrolled peaks (normalisers=)")
@@ -114,8 +112,7 @@ class _StateFields:
         self.k = np.zeros(L, dtype=np.int64)
 
     def fill(self, sensor_obs: np.ndarray, acc: np.ndarray, k: int) -> np.ndarray:
-        from ..criteria.objective import fill_observation
-
+        """The whole observation (L, n) float32 at sample ``k`` (a fresh array)."""
         self.k[:] = np.minimum(k, self.end)  # a lane past its record's end stays at its end
         fill_observation(self.codes, self.at_sensor, self.at_state, sensor_obs, acc, self.norm,
                          self.n_total, self.k, self.end, DT, STATE_FIELDS["elapsed_time"][0],

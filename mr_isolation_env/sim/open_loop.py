@@ -27,6 +27,7 @@ from ..criteria.running import N_ACC, accumulate_lanes, peaks_from_running
 from ..plant.damper import W_STEP
 from ..plant.model import N_DEVICES, BuildingModel
 from .fast_kernel import outputs_lanes_modal, step_lanes_modal
+from .kernel import clip_commands
 from .simulation import DT, N_SUB, Simulator, padded_grounds
 
 #: control steps per compiled call (the progress callback is told after each block)
@@ -88,11 +89,9 @@ def run_open_loop_peaks(model: BuildingModel, grounds: list[np.ndarray], command
     n_max, L = G.shape[:2]
     cmd = np.zeros((L, N_DEVICES))
     if commands is not None:
-        c = np.broadcast_to(np.asarray(commands, dtype=np.float64), (L, N_DEVICES))
-        if not np.all(np.isfinite(c)):
+        c = np.ascontiguousarray(np.broadcast_to(np.asarray(commands, dtype=np.float64), (L, N_DEVICES)))
+        if clip_commands(c, cmd) >= 0:  # clipped as a policy's commands are (policy_commands)
             raise ValueError("commands must be finite (normalised voltages in [0, 1])")
-        # clipped as kernel.clip_commands clips a policy's commands (a −0.0 stays −0.0)
-        cmd[...] = np.where(c < 0.0, 0.0, np.where(c > 1.0, 1.0, c))
     sim = Simulator(model, L, dt, n_sub, w_step)
     m = sim._modal
     acc = np.zeros((L, N_ACC))
