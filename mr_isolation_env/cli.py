@@ -176,6 +176,7 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
         return _evaluate_robust(factories, suite, orients, records, structure, intensity, n_sub,
                                 randomise, draws, seed, scenario, fmt, out)
     total = progress_total(suite, records, None, orients, len(factories))
+    _freeze_heap()
     with _progress(total, "simulating") as bar:
         task = bar.add_task("sim", total=total)
         with warnings.catch_warnings():  # reported below, as one plain line
@@ -191,6 +192,21 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
 
         write_case_figures(plots, factories, records_dir=records, structure=structure,
                            record="El Centro", orientation=orients[0])
+
+
+def _freeze_heap() -> None:
+    """Move every object alive now (the imported modules: ~10⁶ objects with pandas,
+    numba, scipy, Gymnasium) out of the garbage collector's reach (``gc.freeze``).
+
+    The simulation loop allocates small containers at every step, and each collection of
+    the oldest generation walked the whole import heap: 6 % of the default ``evaluate``'s
+    CPU time on the development VM (perf: ``gc_collect_main``, ``visit_decref``,
+    ``visit_reachable``; issue #22). Only this command's process is affected; objects
+    created later are collected as usual."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 def _emit(fmt: Fmt, out: Optional[Path], show_rich, text_of) -> None:

@@ -20,3 +20,47 @@ def test_views_share_one_buffer_in_order():
 def test_rejects_other_dtypes():
     with pytest.raises(TypeError, match="'i'"):
         Arena([("i", (3,), np.int64)])
+
+
+def test_step_index_packs_the_integer_arrays_behind_a_header():
+    from mr_isolation_env.sim.single_lane import step_index
+
+    parts = [np.array([0, 3, 9]), np.array([5]), np.arange(4), np.array([], dtype=np.int64)]
+    idx = step_index(*parts)
+    assert idx.dtype == np.int64
+    for i, part in enumerate(parts):  # header entry i .. i + 1 delimits part i
+        assert idx[idx[i]:idx[i + 1]].tolist() == part.tolist()
+    assert idx[len(parts)] == len(idx)
+
+
+def test_borrowed_array_is_the_same_array_without_reference_counting():
+    """A borrowed argument reads and writes the caller's memory through every kind of view
+    (rows, slices, reshapes, dtype views), and the caller's array is intact afterwards."""
+    from numba import njit
+
+    from mr_isolation_env.sim.borrow import borrowed
+
+    @njit
+    def fill_and_sum(buf, mat):
+        b, m = borrowed(buf), borrowed(mat)
+        rows = b[2:8].reshape((2, 3))
+        for i in range(2):
+            r = rows[i]
+            for j in range(3):
+                r[j] = 10.0 * i + j
+        z = b[8:12].view(np.complex128)
+        z[1] = 1.0 + 2.0j
+        s = 0.0
+        for i in range(m.shape[0]):
+            row = m[i]
+            s += row.sum()
+        return s
+
+    buf = np.zeros(12)
+    mat = np.arange(12.0).reshape(3, 4)
+    assert fill_and_sum(buf, mat) == mat.sum()
+    assert buf[2:8].tolist() == [0.0, 1.0, 2.0, 10.0, 11.0, 12.0]
+    assert buf[10:12].tolist() == [1.0, 2.0]
+    for _ in range(1000):  # counts stay balanced: the arrays survive repeated calls
+        fill_and_sum(buf, mat)
+    assert mat.sum() == 66.0 and buf.flags.owndata

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pickle
 
+import gymnasium as gym
 import numpy as np
 
 from mr_isolation_env.envs.env import MRBaseIsolationEnv
@@ -50,3 +51,17 @@ def test_pickled_env_drops_the_entry_points_and_continues():
         o1, r1, *_ = env.step(a)
         o2, r2, *_ = twin.step(a)
         assert o1.tobytes() == o2.tobytes() and r1 == r2
+
+
+def test_info_terms_are_named_in_term_names_order():
+    from mr_isolation_env.criteria.indices import TERM_NAMES, terms_by_name
+
+    values = [float(j) + 0.5 for j in range(len(TERM_NAMES))]
+    assert list(terms_by_name(values).items()) == list(zip(TERM_NAMES, values))
+    env = gym.make("MRBaseIsolation-v0")
+    env.reset(seed=3)
+    _, _, _, _, info = env.step(np.full(16, 0.4, dtype=np.float32))
+    u = env.unwrapped
+    assert list(info["terms"]) == list(TERM_NAMES)
+    assert list(info["terms"].values()) == u._terms[0].tolist()
+    assert info["objective"] == float(u._wval[0])

@@ -223,3 +223,105 @@ def test_model_digest_sees_every_field():
     xy = BuildingModel().device_xy.copy()
     xy[0, 0] += 1e-9
     assert nc.model_digest(BuildingModel(device_xy=xy)) != base
+
+
+# -- the passive policies' runs (constant commands), cached like the normalisers ---------
+class CountingOpenLoop:
+    """An open-loop compute function that simulates for real and counts its lanes."""
+
+    def __init__(self, model, n_sub=4, w_step=0.05):
+        self.model, self.n_sub, self.w_step, self.lanes = model, n_sub, w_step, 0
+
+    def __call__(self, grounds, commands, progress):
+        from mr_isolation_env.sim.open_loop import run_open_loop_peaks
+
+        self.lanes += len(grounds)
+        return run_open_loop_peaks(self.model, grounds, commands, n_sub=self.n_sub,
+                                   w_step=self.w_step)
+
+
+def open_loop(model, grounds, commands, compute):
+    return nc.cached_open_loop_peaks(model, grounds, np.asarray(commands, dtype=float), compute,
+                                     dt=0.005, n_sub=compute.n_sub, w_step=compute.w_step)
+
+
+def test_open_loop_cache_equals_fresh_runs_bitwise(short_ground, tmp_cache):
+    from mr_isolation_env.sim.open_loop import run_open_loop_peaks
+
+    model = BuildingModel()
+    cmds = np.stack([np.zeros(16), np.ones(16), np.full(16, 0.37)])
+    grounds = [short_ground] * 3
+    want = run_open_loop_peaks(model, grounds, cmds)
+    c = CountingOpenLoop(model)
+    first = open_loop(model, grounds, cmds, c)
+    assert c.lanes == 3 and first == want
+    assert len(list((tmp_cache / "normalisers").glob("*.json"))) == 3
+    nc.clear_memory()
+    again = open_loop(model, grounds, cmds, c)
+    assert c.lanes == 3, "the second lookup must come from disk"
+    assert [dataclasses.astuple(p) for p in again] == [dataclasses.astuple(p) for p in want]
+    # a controlled run is not an uncontrolled one: passive-off (0 V) has its own entry
+    unc = nc.cached_peaks(model, [short_ground], Counting(method="running"), dt=0.005, n_sub=4,
+                          method="running")[0]
+    assert unc != first[0]
+
+
+@pytest.mark.parametrize("change", ["command", "damper", "device_parameters", "w_step", "n_sub",
+                                    "sample"])
+def test_open_loop_cache_misses_on_every_input(short_ground, change):
+    model = BuildingModel()
+    cmd = np.full((1, 16), 0.5)
+    c = CountingOpenLoop(model)
+    base = open_loop(model, [short_ground], cmd, c)[0]
+    ground, w_step, n_sub = short_ground, 0.05, 4
+    if change == "command":
+        cmd = cmd.copy()
+        cmd[0, 7] = np.nextafter(0.5, 1.0)
+    elif change == "damper":
+        d = model.damper
+        model = dataclasses.replace(model, damper=DamperParameters(
+            values=tuple(d.values[:3]) + (d.values[3] * (1 + 1e-12),) + tuple(d.values[4:]),
+            eta=d.eta))
+    elif change == "device_parameters":
+        p = model.device_p.copy()
+        p[5, 0] *= 1.0 + 1e-12
+        model = dataclasses.replace(model, device_parameters=p)
+    elif change == "w_step":
+        w_step = 0.025
+    elif change == "n_sub":
+        n_sub = 2
+    else:
+        ground = ground.copy()
+        ground[200, 1] = np.nextafter(ground[200, 1], np.inf)
+    c2 = CountingOpenLoop(model, n_sub=n_sub, w_step=w_step)
+    other = open_loop(model, [ground], cmd, c2)[0]
+    assert c2.lanes == 1, f"changing {change} must miss the cache"
+    if change in ("w_step", "n_sub"):  # changes the integration: other numbers
+        assert other != base
+
+
+def test_evaluation_rows_are_the_same_from_the_cache(monkeypatch, tmp_cache):
+    """The passive rows of the evaluation come from the disk cache on a second run (no
+    simulation) and equal a run with the cache off, bit for bit."""
+    from baselines import PassiveOff, PassiveOn
+    from mr_isolation_env.evaluation import harness
+    from mr_isolation_env.sim import open_loop as ol
+
+    kw = {"records": ["Kobe", "El Centro"], "orientations": ("FP-x/FN-y",)}
+    pol = {"passive-off": PassiveOff.from_env, "passive-on": PassiveOn.from_env}
+    first = harness.evaluate(pol, **kw)
+    nc.clear_memory()
+    calls = []
+    real = ol.run_open_loop_peaks
+    monkeypatch.setattr(harness, "run_open_loop_peaks",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    cached = harness.evaluate(pol, **kw)
+    assert calls == [], "a warm cache must not simulate the passive lanes"
+    monkeypatch.setenv(nc.CACHE_ENV_VAR, "off")
+    nc.clear_memory()
+    off = harness.evaluate(pol, **kw)
+    assert calls == [1]
+    for df in (cached, off):
+        assert df.to_csv() == first.to_csv()
+        js = list(harness.J_NAMES)
+        assert df[js].to_numpy().tobytes() == first[js].to_numpy().tobytes()

@@ -100,3 +100,15 @@ def criteria(controlled: ResponsePeaks | ResponseHistory,
 #: names of the per-step reward terms, one per criterion
 TERM_NAMES = ("q1_base_shear", "q2_storey_shear", "q3_base_disp", "q4_drift", "q5_floor_acc",
               "q6_device_force", "q7_base_disp_sq", "q8_floor_acc_sq", "q9_device_power")
+
+
+def terms_by_name(v) -> dict[str, float]:
+    """``{TERM_NAMES[j]: v[j]}`` for the nine per-step terms ``v`` (a list of floats).
+
+    Spelled out as a dict display with constant keys, which Python builds in one step:
+    0.3 µs against 0.6 µs for ``dict(zip(TERM_NAMES, v))`` on the development VM, once per
+    env step (issue #22). ``tests/test_env_fast_step.py`` checks the keys equal
+    :data:`TERM_NAMES` in order."""
+    return {"q1_base_shear": v[0], "q2_storey_shear": v[1], "q3_base_disp": v[2],
+            "q4_drift": v[3], "q5_floor_acc": v[4], "q6_device_force": v[5],
+            "q7_base_disp_sq": v[6], "q8_floor_acc_sq": v[7], "q9_device_power": v[8]}

@@ -38,7 +38,7 @@ from gymnasium import spaces
 
 from ..sim.arena import Arena
 from ..plant.building import resolve_superstructure
-from ..criteria.indices import J_NAMES, TERM_NAMES
+from ..criteria.indices import J_NAMES, TERM_NAMES, terms_by_name
 from ..plant.damper import DEFAULT_ETA, DamperParameters
 from ..ground_motions import ORIENTATIONS, get_record, load_suites
 from ..plant.model import N_DEVICES, BuildingModel, ControlModel
@@ -48,7 +48,14 @@ from ..criteria.objective import (fill_observation, objective_state, running_obj
                                   shaping_weights, state_codes)
 from ..criteria.running import N_ACC, criteria_from_running, normaliser, observe_lanes
 from ..sim.simulation import DT, N_SUB, Simulator, uncontrolled_peaks
-from ..sim.single_lane import BAD_ACTION, BAD_RESPONSE, direct_entry, env_step_reward
+from ..sim.single_lane import (
+    BAD_ACTION,
+    BAD_RESPONSE,
+    ENV_ARRAYS,
+    direct_entry,
+    env_step_reward,
+    step_index,
+)
 from ..errors import ActionError, ConfigError
 from . import termination
 from . import validation as V
@@ -193,14 +200,19 @@ class MRBaseIsolationEnv(gym.Env):
         self._arena = Arena([("acc", (1, N_ACC), np.float64), ("norm", (1, 8), np.float64),
                              ("weights", (9,), np.float64), ("terms", (1, len(TERM_NAMES)), np.float64),
                              ("reward", (1,), np.float64), ("inv_scale", (n_obs,), np.float64),
-                             ("obs", (1, n_obs), np.float64), ("scalars", (2,), np.float64)])
+                             ("obs", (1, n_obs), np.float64), ("scalars", (3,), np.float64),
+                             ("objective_weights", (9,), np.float64), ("w_val", (1,), np.float64),
+                             ("n_total", (1,), np.float64)])
+        assert tuple(name for name, _, _ in self._arena.specs) == ENV_ARRAYS
         ar = self._arena
+        # where step's info reads the terms and W(t) in the arena's buffer (plain ints)
+        self._terms_at = int(ar.offsets[ENV_ARRAYS.index("terms")])
+        self._wval_at = int(ar.offsets[ENV_ARRAYS.index("w_val")])
         self._inv_scale[:] = 1.0 / self.sensors.layout.scale
-        ar["scalars"][:] = (DT, OBS_BOUND)
         self._obs32 = np.zeros(n_obs, dtype=np.float32)
-        self.objective_weights, self._weights[:], self._objective = reward_kernel_weights(cfg)
-        self._wval = np.zeros(1)
-        self._n_total = np.ones(1)
+        ar["objective_weights"][:], self._weights[:], self._objective = reward_kernel_weights(cfg)
+        ar["scalars"][:] = (DT, OBS_BOUND, float(self._objective))
+        self._n_total[0] = 1.0
         self.action_space = spaces.Box(0.0, 1.0, (N_DEVICES,), np.float32)
         n = self.observation_layout.size
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
@@ -218,6 +230,10 @@ class MRBaseIsolationEnv(gym.Env):
     _reward = property(lambda self: self._arena.views["reward"])
     _inv_scale = property(lambda self: self._arena.views["inv_scale"])
     _obs = property(lambda self: self._arena.views["obs"])
+    #: weights of J1..J9 in the objective W (9,) (the reward's, see reward_kernel_weights)
+    objective_weights = property(lambda self: self._arena.views["objective_weights"])
+    _wval = property(lambda self: self._arena.views["w_val"])      # W(t) (1,)
+    _n_total = property(lambda self: self._arena.views["n_total"])  # samples of the record (1,)
 
     def _design(self) -> BuildingModel:
         """The building ``self.model`` is made from (nominal unless ``design_model="oracle"``)."""
@@ -290,7 +306,7 @@ class MRBaseIsolationEnv(gym.Env):
         running_objective(self._acc, self._norm, self._n_total, self.objective_weights, _TRUE,
                           self._wval)
         self._prepare_step()
-        info = self._info(np.zeros(len(TERM_NAMES)))
+        info = self._info([0.0] * len(TERM_NAMES))
         if self.plant_draw is not None:
             info["plant"] = self.plant_draw.as_info()
         if self._scenario is not None:
@@ -400,7 +416,8 @@ class MRBaseIsolationEnv(gym.Env):
         record_end = ended and k == self._ground.shape[0] - 1 and self._terminate_at_end
         terminated = stroke or record_end
         truncated = ended and not record_end
-        info = self._info(self._terms[0])
+        buf = self._arena.buffer
+        info = self._info(buf[self._terms_at:self._terms_at + 9].tolist(), buf.item(self._wval_at))
         if terminated or truncated:
             info["J"] = self.episode_criteria()
             info["peaks"] = self.episode_peaks()
@@ -434,11 +451,10 @@ class MRBaseIsolationEnv(gym.Env):
         the env keep them pointing at their own buffers."""
         sim = self.simulator
         self._step_sim = sim
-        self._step_args = (sim.state.buffer, sim.state.offsets, sim.constants.buffer,
-                           sim.constants.offsets, sim._rows_m, self._arena.buffer,
-                           self._arena.offsets, self._obs_src)
-        self._step_tail = (self._y, self._volt, self._cmd, self._obs32, self._n_total,
-                           self.objective_weights, self._wval, self._objective)
+        index = step_index(sim.state.offsets, sim.constants.offsets, self._arena.offsets,
+                           sim._rows_m, self._obs_src)
+        self._step_args = (sim.state.buffer, sim.constants.buffer, index, self._arena.buffer)
+        self._step_tail = (self._y, self._volt, self._cmd, self._obs32)
         self._passthrough = self.sensors.passthrough
         self._terminate_at_end = self.config["end_of_record"] == "terminate"
         self._label = self.record.label
@@ -461,12 +477,13 @@ class MRBaseIsolationEnv(gym.Env):
         state["_call32"] = state["_call64"] = None  # compiled entry points: resolved again
         return state
 
-    def _info(self, terms: np.ndarray) -> dict[str, Any]:
+    def _info(self, terms: list[float], objective: float | None = None) -> dict[str, Any]:
         """``info`` of a step: time (s), record label, orientation, intensity, the dense
-        terms q_j(t) by name (:data:`TERM_NAMES`), the weighted running J W(t)."""
+        terms q_j(t) by name (:data:`TERM_NAMES`), the weighted running J W(t)
+        (``objective``, read from the arena if not given)."""
         return {"time": self._k * DT, "record": self._label, "orientation": self.orientation,
-                "intensity": self.intensity, "terms": dict(zip(TERM_NAMES, terms.tolist())),
-                "objective": float(self._wval[0])}
+                "intensity": self.intensity, "terms": terms_by_name(terms),
+                "objective": float(self._wval[0]) if objective is None else objective}
 
     # -- results -------------------------------------------------------------
     def history(self) -> ResponseHistory:

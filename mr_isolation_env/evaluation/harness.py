@@ -21,11 +21,13 @@ from ..atomic import write_text_atomic
 from ..envs.termination import PHYSICAL_STROKE
 from ..errors import StrokeWarning
 from ..sim.batch_runner import run_peaks_batch, uncontrolled_running_peaks
+from ..sim.normaliser_cache import cached_open_loop_peaks
 from ..sim.open_loop import run_open_loop_peaks
 from ..criteria.indices import J_NAMES, criteria
 from ..ground_motions import ORIENTATIONS, get_record, load_suite
 from ..plant.observation import DEFAULT_FIELDS
-from ..sim.simulation import N_SUB
+from ..plant.damper import W_STEP
+from ..sim.simulation import DT, N_SUB
 
 Factory = Callable[[Any], Any]
 COLUMNS = ("record", "orientation", "policy", "stand_in", *J_NAMES)
@@ -125,8 +127,10 @@ def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks,
 
     Policies with an ``open_loop_command`` (16 commands whatever they observe: the passive
     ones) run in one compiled loop (:func:`~..sim.open_loop.run_open_loop_peaks`) when the
-    sensors pass measurements through (no noise to draw, no delay); the others in the
-    batch's Python loop. Lanes are independent: the J are the same either way, bit for bit.
+    sensors pass measurements through (no noise to draw, no delay), their peaks cached in
+    memory and on disk (:func:`~..sim.normaliser_cache.cached_open_loop_peaks`); the others
+    in the batch's Python loop. Lanes are independent: the J are the same either way, bit
+    for bit.
     """
     names = list(factories)
     n = len(grounds)
@@ -149,8 +153,15 @@ def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks,
     peaks: dict[str, list] = {}
     if fixed:
         cmd = np.concatenate([np.tile(c, (n, 1)) for c in fixed.values()])
-        got = run_open_loop_peaks(env.building, grounds * len(fixed), cmd, n_sub=n_sub,
-                                  progress=_scaled(progress, total, part))
+
+        def simulate(gs: list[np.ndarray], cmds: np.ndarray, prog) -> list:
+            return run_open_loop_peaks(env.building, gs, cmds, n_sub=n_sub, progress=prog)
+
+        # the same numbers on every run for this building, case, command and n_sub: looked
+        # up in memory and the disk cache first (sim.normaliser_cache), like the normalisers
+        got = cached_open_loop_peaks(env.building, grounds * len(fixed), cmd, simulate,
+                                     dt=DT, n_sub=n_sub, w_step=W_STEP,
+                                     progress=_scaled(progress, total, part))
         peaks.update({name: got[i * n:(i + 1) * n] for i, name in enumerate(fixed)})
     if acts:
         loop = list(acts.values())

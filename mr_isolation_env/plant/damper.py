@@ -95,34 +95,38 @@ class DamperParameters:
 # ---------------------------------------------------------------------------
 # Voltage functions (scalar, compiled), thesis Table 2.4
 # ---------------------------------------------------------------------------
+# The parameters are a table p (rows, 25), one row per device, indexed by row k rather
+# than sliced: in a compiled loop a row view costs an atomic reference-count pair, which
+# was a third of the plant step's time (issue #22). A single parameter vector is the
+# table p.reshape(1, -1) with k = 0.
 @njit(cache=True, inline="always")
-def _kxd(v, p):
-    return p[1] + p[2] * v
-
-
-@njit(cache=True, inline="always")
-def _n(v, p):
-    return p[3] + p[4] * np.exp(-p[5] * v)
-
-
-@njit(cache=True, inline="always")
-def _rho(v, p):
-    return p[6] + p[7] * np.exp(-p[8] * v)
+def _kxd(v, p, k):
+    return p[k, 1] + p[k, 2] * v
 
 
 @njit(cache=True, inline="always")
-def _sigma(v, p):
-    return p[9] + p[10] * np.exp(-p[11] * v)
+def _n(v, p, k):
+    return p[k, 3] + p[k, 4] * np.exp(-p[k, 5] * v)
+
+
+@njit(cache=True, inline="always")
+def _rho(v, p, k):
+    return p[k, 6] + p[k, 7] * np.exp(-p[k, 8] * v)
+
+
+@njit(cache=True, inline="always")
+def _sigma(v, p, k):
+    return p[k, 9] + p[k, 10] * np.exp(-p[k, 11] * v)
 
 
 @njit(cache=True)
-def _kw(v, p):
-    if v <= p[12]:
-        return p[14] + p[15] * max(v, 0.0) ** p[16]
-    if v <= p[13]:
-        sx = np.sin(np.pi * (v - p[12]) / p[20])
-        return p[17] + sx * (p[18] + p[19] * (3.0 - 4.0 * sx * sx))  # sin 3x = sin x (3 − 4 sin² x)
-    return p[21] + p[22] * v + p[23] * v**3 + p[24] * v**5
+def _kw(v, p, k):
+    if v <= p[k, 12]:
+        return p[k, 14] + p[k, 15] * max(v, 0.0) ** p[k, 16]
+    if v <= p[k, 13]:
+        sx = np.sin(np.pi * (v - p[k, 12]) / p[k, 20])
+        return p[k, 17] + sx * (p[k, 18] + p[k, 19] * (3.0 - 4.0 * sx * sx))  # sin 3x = sin x (3 − 4 sin² x)
+    return p[k, 21] + p[k, 22] * v + p[k, 23] * v**3 + p[k, 24] * v**5
 
 
 @njit(cache=True)
@@ -227,14 +231,16 @@ def predict_w_from(w, awn, dd, rho, sig):
 
 @njit(cache=True)
 def advance_w(w, dd, v, p, w_step):
-    """Integrate w over a stroke ``dd`` (m) at voltage ``v``; RK4 with ρ|Δd|/steps ≤ w_step."""
-    return advance_w_params(w, dd, _rho(v, p), _sigma(v, p), _n(v, p), w_step)
+    """Integrate w over a stroke ``dd`` (m) at voltage ``v`` (parameter vector ``p`` (25,));
+    RK4 with ρ|Δd|/steps ≤ w_step."""
+    t = p.reshape((1, p.shape[0]))
+    return advance_w_params(w, dd, _rho(v, t, 0), _sigma(v, t, 0), _n(v, t, 0), w_step)
 
 
 @njit(cache=True, inline="always")
-def resisting_force_scalar(d, dv, w, v, p):
-    """r = κ_x d + κ_ẋ(v) ḋ + κ_w(v) w (kN), thesis eq. 2.16."""
-    return p[0] * d + _kxd(v, p) * dv + _kw(v, p) * w
+def resisting_force_scalar(d, dv, w, v, p, k):
+    """r = κ_x d + κ_ẋ(v) ḋ + κ_w(v) w (kN), thesis eq. 2.16, for parameter row k of p."""
+    return p[k, 0] * d + _kxd(v, p, k) * dv + _kw(v, p, k) * w
 
 
 @njit(cache=True)
@@ -243,11 +249,13 @@ def _constant_voltage_run(d, dv, v, w0, p, w_step):
     r = np.empty(n)
     w = np.empty(n)
     w[0] = w0
-    r[0] = resisting_force_scalar(d[0], dv[0], w0, v[0], p)
+    t = p.reshape((1, p.shape[0]))
+    r[0] = resisting_force_scalar(d[0], dv[0], w0, v[0], t, 0)
     for k in range(1, n):
         vm = 0.5 * (v[k - 1] + v[k])
-        w[k] = advance_w(w[k - 1], d[k] - d[k - 1], vm, p, w_step)
-        r[k] = resisting_force_scalar(d[k], dv[k], w[k], v[k], p)
+        w[k] = advance_w_params(w[k - 1], d[k] - d[k - 1], _rho(vm, t, 0), _sigma(vm, t, 0),
+                                _n(vm, t, 0), w_step)  # advance_w, the table reshaped once
+        r[k] = resisting_force_scalar(d[k], dv[k], w[k], v[k], t, 0)
     return r, w
 
 
@@ -293,9 +301,9 @@ def sigma(v, params=None) -> np.ndarray:
 
 def kappa_w(v, params=None) -> np.ndarray:
     """κ_w(v) (kN), piecewise (thesis Table 2.4)."""
-    p = np.ascontiguousarray(_p(params))
+    p = np.ascontiguousarray(_p(params)).reshape(1, -1)
     v = np.asarray(v, dtype=float)
-    return np.vectorize(lambda x: _kw(float(x), p), otypes=[float])(v)
+    return np.vectorize(lambda x: _kw(float(x), p, 0), otypes=[float])(v)
 
 
 def voltage_functions(v, params=None) -> dict[str, np.ndarray]:

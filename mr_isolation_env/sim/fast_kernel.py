@@ -17,8 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
+from numba.extending import register_jitable
 
 from ..compiled import FASTMATH, renamed
+from .borrow import borrowed
 from .kernel import (
     N_DEV,
     devices_correct,
@@ -27,6 +29,18 @@ from .kernel import (
     devices_step_params,
     ground_mid,
 )
+
+
+#: scratch floats per lane besides the predicted modal state (2 per mode): the start
+#: and predictor forces f0, df (3 each), the predicted base states (6), the strokes d0
+#: and the powers |w|^n (16 each)
+WORK_FIXED = 12 + 2 * N_DEV
+
+
+@register_jitable
+def work_size(n_modes: int) -> int:
+    """Floats of scratch per lane that :func:`step_lanes_modal` needs (its ``work``)."""
+    return 2 * n_modes + WORK_FIXED
 
 
 @dataclass(frozen=True)
@@ -61,52 +75,83 @@ def modal_plant(A: np.ndarray, Phi: np.ndarray, Gg: np.ndarray, Gf: np.ndarray, 
     )
 
 
-@njit(cache=True, inline="always")
-def _base_states(Vb, q, out):
-    for i in range(6):
-        acc = 0.0
-        for m in range(q.shape[0]):
-            acc += Vb[i, m].real * q[m].real - Vb[i, m].imag * q[m].imag
-        out[i] = 2.0 * acc
-
-
 def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, Gf, Vb, Gfb,
-                      P, p, decay, decay_step_half, n_sub, has_devices, w_step):
+                      P, p, decay, decay_step_half, n_sub, has_devices, w_step, work):
     """Advance every active lane one control step, in place (same scheme as kernel.step_lanes).
 
     q (L,27) complex modal state; zb (L,6) base states; w, u, r (L,16);
-    cache (L,16,7): [u at the step's midpoint, ρ, σ, n, u at the sub-step's end, κ_ẋ, κ_w].
+    cache (L,16,7): [u at the step's midpoint, ρ, σ, n, u at the sub-step's end, κ_ẋ, κ_w];
+    work (L, :func:`work_size`) scratch (its content is not read). The lane arrays are
+    :func:`.borrow.borrowed` (arguments, held by the caller), so their row views cost no
+    reference counting.
+
+    The complex products are written out in real arithmetic, operation for operation
+    those numba emits for the complex expressions (e^{λh} q: (ac − bd) + i(ad + bc)); a
+    complex constant times a real input (a_g, F) is the real scaling of both parts, which
+    equals numba's product with the real promoted to complex (c + 0i) up to the sign of
+    an exact zero. The base-state sums run mode by mode into six accumulators, each in the
+    same order as a row-by-row dot product. So the results are the complex form's to the
+    bit, and the mode loops are plain real arithmetic the compiler can vectorise.
     """
     L = q.shape[0]
     nm = q.shape[1]
+    q, zb, w, u, r, cache = borrowed(q), borrowed(zb), borrowed(w), borrowed(u), borrowed(r), borrowed(cache)
+    cmd, ag0, ag1, work = borrowed(cmd), borrowed(ag0), borrowed(ag1), borrowed(work)
     for l in prange(L):
         if not active[l]:
             continue
-        qp = np.empty(nm, dtype=np.complex128)
-        f0 = np.zeros(3)
-        df = np.zeros(3)
-        bs = np.empty(6)
-        d0 = np.empty(N_DEV)
-        awn = np.empty(N_DEV)
+        # the lane's scratch: predicted modal state (Re, Im), forces, base states, strokes, |w|^n
+        wl = work[l]
+        qpr = wl[:nm]
+        qpi = wl[nm:2 * nm]
+        f0 = wl[2 * nm:2 * nm + 3]
+        df = wl[2 * nm + 3:2 * nm + 6]
+        bs = wl[2 * nm + 6:2 * nm + 12]
+        d0 = wl[2 * nm + 12:2 * nm + 12 + N_DEV]
+        awn = wl[2 * nm + 12 + N_DEV:2 * nm + 12 + 2 * N_DEV]
+        for i in range(3):
+            f0[i] = 0.0
+            df[i] = 0.0
         if has_devices:
-            devices_step_params(u[l], cmd[l], cache[l], p, decay_step_half)
+            devices_step_params(u, cmd, cache, p, l, decay_step_half)
         for j in range(n_sub):
             agx, agy = ground_mid(ag0, ag1, l, j, n_sub)
             if has_devices:
-                devices_start(u[l], cmd[l], r[l], zb[l, 0], zb[l, 1], zb[l, 2], cache[l], p, P,
+                devices_start(u, cmd, r, l, zb[l, 0], zb[l, 1], zb[l, 2], cache, p, P,
                               decay, d0, f0)
+            f00 = f0[0]
+            f01 = f0[1]
+            f02 = f0[2]
             for m in range(nm):
-                qp[m] = (lam_h[m] * q[l, m] + Gg[m, 0] * agx + Gg[m, 1] * agy
-                         + Gf[m, 0] * f0[0] + Gf[m, 1] * f0[1] + Gf[m, 2] * f0[2])
-            _base_states(Vb, qp, bs)
-            if has_devices:
-                devices_predict(w[l], r[l], d0, bs, cache[l], p, P, awn, df)
-            for m in range(nm):
-                q[l, m] = qp[m] + Gf[m, 0] * df[0] + Gf[m, 1] * df[1] + Gf[m, 2] * df[2]
+                lr = lam_h[m].real
+                li = lam_h[m].imag
+                qr = q[l, m].real
+                qi = q[l, m].imag
+                qpr[m] = (lr * qr - li * qi + Gg[m, 0].real * agx + Gg[m, 1].real * agy
+                          + Gf[m, 0].real * f00 + Gf[m, 1].real * f01 + Gf[m, 2].real * f02)
+                qpi[m] = (lr * qi + li * qr + Gg[m, 0].imag * agx + Gg[m, 1].imag * agy
+                          + Gf[m, 0].imag * f00 + Gf[m, 1].imag * f01 + Gf[m, 2].imag * f02)
             for i in range(6):
-                zb[l, i] = bs[i] + Gfb[i, 0] * df[0] + Gfb[i, 1] * df[1] + Gfb[i, 2] * df[2]
+                bs[i] = 0.0
+            for m in range(nm):
+                xr = qpr[m]
+                xi = qpi[m]
+                for i in range(6):
+                    bs[i] += Vb[i, m].real * xr - Vb[i, m].imag * xi
+            for i in range(6):
+                bs[i] = 2.0 * bs[i]
             if has_devices:
-                devices_correct(w[l], r[l], u[l], d0, zb[l], cache[l], p, P, awn, w_step)
+                devices_predict(w, r, l, d0, bs, cache, p, P, awn, df)
+            d0_ = df[0]
+            d1_ = df[1]
+            d2_ = df[2]
+            for m in range(nm):
+                q[l, m] = complex(qpr[m] + Gf[m, 0].real * d0_ + Gf[m, 1].real * d1_ + Gf[m, 2].real * d2_,
+                                qpi[m] + Gf[m, 0].imag * d0_ + Gf[m, 1].imag * d1_ + Gf[m, 2].imag * d2_)
+            for i in range(6):
+                zb[l, i] = bs[i] + Gfb[i, 0] * d0_ + Gfb[i, 1] * d1_ + Gfb[i, 2] * d2_
+            if has_devices:
+                devices_correct(w, r, u, l, d0, zb, l, cache, p, P, awn, w_step)
 
 
 def _outputs_lanes_modal(qf, zb, r, Cb, Cm, rows_m, Dr, y):

@@ -76,67 +76,69 @@ def corrected_w(w, awn, dd, rho, sig, n, w_step):
     return advance_w_from(w, awn, dd, rho, sig, n, w_step)
 
 
-# The device side of one sub-step, shared by this kernel and the modal one. ``cache``
-# (16, 7) holds per device [u at the step's midpoint, ρ, σ, n, u at the sub-step's end,
-# κ_ẋ, κ_w]; voltage functions are re-evaluated only when those voltages change.
+# The device side of one sub-step, shared by this kernel and the modal one, for lane l of
+# the (L, 16) state arrays. ``cache`` (L, 16, 7) holds per device [u at the step's
+# midpoint, ρ, σ, n, u at the sub-step's end, κ_ẋ, κ_w]; voltage functions are
+# re-evaluated only when those voltages change. Arrays are indexed, never sliced into
+# rows: a row view costs an atomic reference-count pair in compiled code, which was a third
+# of the step's time when these functions took u[l], cache[l], p[k] (issue #22).
 @njit(cache=True)
-def devices_step_params(u, cmd, cache, p, decay_step_half):
+def devices_step_params(u, cmd, cache, p, l, decay_step_half):
     """ρ, σ, n at the lagged voltage of the control step's midpoint (p: (16, 25), one
     parameter row per device)."""
     for k in range(N_DEV):
-        c = cache[k]
-        pk = p[k]
-        um = lag(u[k], cmd[k], decay_step_half)
-        if um != c[0]:
-            c[0] = um
-            c[1] = _rho(um, pk)
-            c[2] = _sigma(um, pk)
-            c[3] = _n(um, pk)
+        um = lag(u[l, k], cmd[l, k], decay_step_half)
+        if um != cache[l, k, 0]:
+            cache[l, k, 0] = um
+            cache[l, k, 1] = _rho(um, p, k)
+            cache[l, k, 2] = _sigma(um, p, k)
+            cache[l, k, 3] = _n(um, p, k)
 
 
 @njit(cache=True)
-def devices_start(u, cmd, r, b0, b1, b2, cache, p, P, decay, d0, f0):
+def devices_start(u, cmd, r, l, b0, b1, b2, cache, p, P, decay, d0, f0):
     """Sub-step start: end voltage (κ_ẋ, κ_w), strokes d0 and the force on the base f0 = −Pᵀr."""
     for i in range(3):
         f0[i] = 0.0
     for k in range(N_DEV):
-        c = cache[k]
-        ue = lag(u[k], cmd[k], decay)
-        if ue != c[4]:
-            c[4] = ue
-            c[5] = _kxd(ue, p[k])
-            c[6] = _kw(ue, p[k])
+        ue = lag(u[l, k], cmd[l, k], decay)
+        if ue != cache[l, k, 4]:
+            cache[l, k, 4] = ue
+            cache[l, k, 5] = _kxd(ue, p, k)
+            cache[l, k, 6] = _kw(ue, p, k)
         d0[k] = P[k, 0] * b0 + P[k, 1] * b1 + P[k, 2] * b2
         for i in range(3):
-            f0[i] -= P[k, i] * r[k]
+            f0[i] -= P[k, i] * r[l, k]
 
 
 @njit(cache=True)
-def devices_predict(w, r, d0, bs, cache, p, P, awn, df):
+def devices_predict(w, r, l, d0, bs, cache, p, P, awn, df):
     """Heun predictor from the predicted base states bs (6): df = −Pᵀ (r_pred − r)/2."""
     for i in range(3):
         df[i] = 0.0
     for k in range(N_DEV):
-        c = cache[k]
         d1 = P[k, 0] * bs[0] + P[k, 1] * bs[1] + P[k, 2] * bs[2]
         dv1 = P[k, 0] * bs[3] + P[k, 1] * bs[4] + P[k, 2] * bs[5]
-        awn[k] = start_power(w[k], d1 - d0[k], c[3])
-        wp = w[k] if awn[k] < 0.0 else predict_w_from(w[k], awn[k], d1 - d0[k], c[1], c[2])
-        rp = p[k, 0] * d1 + c[5] * dv1 + c[6] * wp
+        wk = w[l, k]
+        awn[k] = start_power(wk, d1 - d0[k], cache[l, k, 3])
+        wp = wk if awn[k] < 0.0 else predict_w_from(wk, awn[k], d1 - d0[k], cache[l, k, 1],
+                                                    cache[l, k, 2])
+        rp = p[k, 0] * d1 + cache[l, k, 5] * dv1 + cache[l, k, 6] * wp
         for i in range(3):
-            df[i] -= P[k, i] * 0.5 * (rp - r[k])
+            df[i] -= P[k, i] * 0.5 * (rp - r[l, k])
 
 
 @njit(cache=True)
-def devices_correct(w, r, u, d0, b, cache, p, P, awn, w_step):
-    """Corrector: w over the corrected stroke, end force and voltage, from base states b (6)."""
+def devices_correct(w, r, u, l, d0, b, bl, cache, p, P, awn, w_step):
+    """Corrector: w over the corrected stroke, end force and voltage, from base states
+    b[bl] (6)."""
     for k in range(N_DEV):
-        c = cache[k]
-        d1 = P[k, 0] * b[0] + P[k, 1] * b[1] + P[k, 2] * b[2]
-        dv1 = P[k, 0] * b[3] + P[k, 1] * b[4] + P[k, 2] * b[5]
-        w[k] = corrected_w(w[k], awn[k], d1 - d0[k], c[1], c[2], c[3], w_step)
-        r[k] = p[k, 0] * d1 + c[5] * dv1 + c[6] * w[k]
-        u[k] = c[4]
+        d1 = P[k, 0] * b[bl, 0] + P[k, 1] * b[bl, 1] + P[k, 2] * b[bl, 2]
+        dv1 = P[k, 0] * b[bl, 3] + P[k, 1] * b[bl, 4] + P[k, 2] * b[bl, 5]
+        w[l, k] = corrected_w(w[l, k], awn[k], d1 - d0[k], cache[l, k, 1], cache[l, k, 2],
+                              cache[l, k, 3], w_step)
+        r[l, k] = p[k, 0] * d1 + cache[l, k, 5] * dv1 + cache[l, k, 6] * w[l, k]
+        u[l, k] = cache[l, k, 4]
 
 
 @njit(cache=True)
@@ -155,18 +157,18 @@ def step_lanes(z, w, u, r, cache, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, deca
     f0 = np.zeros(3)
     df = np.zeros(3)
     bs = np.empty(6)
-    b = np.empty(6)
+    b = np.empty((1, 6))
     d0 = np.empty(N_DEV)
     awn = np.empty(N_DEV)
     for l in range(L):
         if not active[l]:
             continue
         if has_devices:
-            devices_step_params(u[l], cmd[l], cache[l], p, decay_step_half)
+            devices_step_params(u, cmd, cache, p, l, decay_step_half)
         for j in range(n_sub):
             agx, agy = ground_mid(ag0, ag1, l, j, n_sub)
             if has_devices:
-                devices_start(u[l], cmd[l], r[l], z[l, 24], z[l, 25], z[l, 26], cache[l], p, P,
+                devices_start(u, cmd, r, l, z[l, 24], z[l, 25], z[l, 26], cache, p, P,
                               decay, d0, f0)
                 for q in range(6):  # predictor on the 6 base states
                     row = 24 + q if q < 3 else 48 + q
@@ -176,7 +178,7 @@ def step_lanes(z, w, u, r, cache, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, deca
                     for c in range(ns):
                         acc += Phi[row, c] * z[l, c]
                     bs[q] = acc
-                devices_predict(w[l], r[l], d0, bs, cache[l], p, P, awn, df)
+                devices_predict(w, r, l, d0, bs, cache, p, P, awn, df)
             for row in range(ns):  # corrector: F_avg = f0 + df
                 acc = Gg[row, 0] * agx + Gg[row, 1] * agy
                 for i in range(3):
@@ -188,9 +190,9 @@ def step_lanes(z, w, u, r, cache, cmd, ag0, ag1, active, Phi, Gg, Gf, P, p, deca
                 z[l, row] = zn[row]
             if has_devices:
                 for i in range(3):
-                    b[i] = z[l, 24 + i]
-                    b[3 + i] = z[l, 51 + i]
-                devices_correct(w[l], r[l], u[l], d0, b, cache[l], p, P, awn, w_step)
+                    b[0, i] = z[l, 24 + i]
+                    b[0, 3 + i] = z[l, 51 + i]
+                devices_correct(w, r, u, l, d0, b, 0, cache, p, P, awn, w_step)
 
 
 @njit(cache=True)

@@ -60,7 +60,7 @@ FIELDS = tuple(f.name for f in dataclasses.fields(ResponsePeaks))
 MEMORY_ENTRIES = 4096
 #: modules (relative to the package) whose source enters the disk key
 CODE_MODULES = ("sim/fast_kernel.py", "sim/kernel.py", "sim/simulation.py", "sim/batch_runner.py",
-                "sim/open_loop.py",
+                "sim/open_loop.py", "sim/borrow.py", "plant/damper.py",
                 "sim/arena.py", "criteria/running.py", "criteria/indices.py", "plant/model.py",
                 "plant/responses.py", "plant/building.py", "compiled.py")
 PACKAGE = Path(__file__).resolve().parents[1]
@@ -117,12 +117,13 @@ def _feed(h: Any, value: Any) -> None:
         raise TypeError(f"normaliser key: cannot hash a {type(value).__name__}")
 
 
-def model_digest(model: Any) -> str:
-    """SHA-256 of every field of the uncontrolled version of ``model`` (a BuildingModel)."""
+def model_digest(model: Any, *, uncontrolled: bool = True) -> str:
+    """SHA-256 of every field of ``model`` (a BuildingModel): of its uncontrolled version
+    (``with_devices`` hashed as False, the normalisers' key), or of the model as it is."""
     h = hashlib.sha256(b"building:")
     for f in dataclasses.fields(model):
         h.update(f.name.encode() + b"=")
-        _feed(h, False if f.name == "with_devices" else getattr(model, f.name))
+        _feed(h, False if uncontrolled and f.name == "with_devices" else getattr(model, f.name))
     return h.hexdigest()
 
 
@@ -163,6 +164,17 @@ def entry_key(model: str, ground: str, dt: float, n_sub: int, method: str) -> st
     if method not in METHODS:
         raise ValueError(f"normaliser method must be one of {METHODS}, got {method!r}")
     text = f"scheme={SCHEME};method={method};dt={float(dt)!r};n_sub={int(n_sub)};{model};{ground}"
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def open_loop_key(model: str, ground: str, command: np.ndarray, dt: float, n_sub: int,
+                  w_step: float) -> str:
+    """Key of a controlled run under a constant ``command`` (16,) (the ``model`` digest taken
+    with its devices, :func:`model_digest` with ``uncontrolled=False``)."""
+    h = hashlib.sha256(b"open-loop:")
+    _feed(h, np.ascontiguousarray(command, dtype=np.float64))
+    text = (f"scheme={SCHEME};method=open-loop;dt={float(dt)!r};n_sub={int(n_sub)};"
+            f"w_step={float(w_step)!r};{model};{ground};command={h.hexdigest()}")
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -248,6 +260,43 @@ def cached_peaks(model: Any, grounds: Sequence[np.ndarray], compute: Compute, *,
     grounds = [np.ascontiguousarray(g, dtype=np.float64) for g in grounds]
     m = model_digest(model)
     keys = [entry_key(m, ground_digest(g), dt, n_sub, method) for g in grounds]
+
+    def missing(idx: list[int], prog):
+        unc = model.uncontrolled() if model.with_devices else model
+        return compute(unc, [grounds[i] for i in idx], prog)
+
+    return _looked_up(keys, grounds, missing, disk, progress, f"{method} n_sub={n_sub} dt={dt}")
+
+
+def cached_open_loop_peaks(model: Any, grounds: Sequence[np.ndarray], commands: np.ndarray,
+                           compute: Callable, *, dt: float, n_sub: int, w_step: float,
+                           disk: bool = True,
+                           progress: Callable[[int], None] | None = None) -> list[ResponsePeaks]:
+    """Peaks of ``model`` with its devices under a constant command per lane (``commands``
+    (L, 16), already clipped to [0, 1]; one ground per lane), from the same stores as
+    :func:`cached_peaks` (no shipped entries: memory and disk) or
+    ``compute(missing_grounds, their_commands, progress)``
+    (:func:`.open_loop.run_open_loop_peaks`). The passive policies' rows of the evaluation
+    are such runs: the same numbers on every run for a given building, record, orientation,
+    intensity, command, dt, n_sub and w_step — all of which enter the key."""
+    grounds = [np.ascontiguousarray(g, dtype=np.float64) for g in grounds]
+    commands = np.ascontiguousarray(commands, dtype=np.float64).reshape(len(grounds), -1)
+    m = model_digest(model, uncontrolled=False)
+    keys = [open_loop_key(m, ground_digest(g), c, dt, n_sub, w_step)
+            for g, c in zip(grounds, commands)]
+
+    def missing(idx: list[int], prog):
+        return compute([grounds[i] for i in idx], commands[idx], prog)
+
+    return _looked_up(keys, grounds, missing, disk, progress, f"open-loop n_sub={n_sub} dt={dt}")
+
+
+def _looked_up(keys: list[str], grounds: list[np.ndarray], missing: Callable, disk: bool,
+               progress: Callable[[int], None] | None, label: str) -> list[ResponsePeaks]:
+    """The peaks of ``keys`` from memory, the shipped table, the disk cache, else
+    ``missing(indices of the first lane of each missing key, progress)``; writes what it
+    computed to memory and disk, and tells ``progress`` the steps of the lanes it did not
+    simulate (max(N) − 1 in all)."""
     use_stores = enabled()
     code = code_digest() if use_stores and disk else ""
     found: dict[str, ResponsePeaks] = {}
@@ -264,13 +313,12 @@ def cached_peaks(model: Any, grounds: Sequence[np.ndarray], compute: Compute, *,
     done_steps = 0
     if todo:
         first = {k: keys.index(k) for k in todo}
-        unc = model.uncontrolled() if model.with_devices else model
-        peaks = compute(unc, [grounds[first[k]] for k in todo], progress)
+        peaks = missing([first[k] for k in todo], progress)
         for k, p in zip(todo, peaks):
             found[k] = p
             _remember(k, p)
             if use_stores and disk:
-                _write_disk(_disk_key(k, code), p, f"{method} n_sub={n_sub} dt={dt}")
+                _write_disk(_disk_key(k, code), p, label)
         done_steps = max(len(grounds[first[k]]) for k in todo) - 1
     if progress is not None and grounds:
         rest = max(len(g) for g in grounds) - 1 - done_steps

@@ -26,7 +26,7 @@ from ..criteria.indices import ResponsePeaks
 from ..criteria.running import N_ACC, accumulate_lanes, peaks_from_running
 from ..plant.damper import W_STEP
 from ..plant.model import N_DEVICES, BuildingModel
-from .fast_kernel import outputs_lanes_modal, step_lanes_modal
+from .fast_kernel import outputs_lanes_modal, step_lanes_modal, work_size
 from .kernel import clip_commands
 from .simulation import DT, N_SUB, Simulator, padded_grounds
 
@@ -49,6 +49,7 @@ def _open_loop_lanes(k0, k1, lengths, G, cmd, q, qf, zb, w, u, r, cache, y, acc,
             continue
         one = np.ones(1, dtype=np.bool_)
         first = np.zeros(1, dtype=np.bool_)
+        work = np.empty((1, work_size(q.shape[1])))  # the step's scratch, one lane
         s = slice(l, l + 1)
         for k in range(k0, min(k1, n)):
             outputs_lanes_modal(qf[s], zb[s], r[s], Cb, Cm, rows_m, Dr, y[s])
@@ -66,7 +67,7 @@ def _open_loop_lanes(k0, k1, lengths, G, cmd, q, qf, zb, w, u, r, cache, y, acc,
                 break
             step_lanes_modal(q[s], zb[s], w[s], u[s], r[s], cache[s], cmd[s], G[k, s], G[k + 1, s],
                              one, lam_h, Gg, Gf, Vb, Gfb, P, p, decay, decay_step_half, n_sub,
-                             has_devices, w_step)
+                             has_devices, w_step, work)
 
 
 open_loop_lanes = njit(cache=True)(_open_loop_lanes)

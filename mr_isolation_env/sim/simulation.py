@@ -26,6 +26,7 @@ from .fast_kernel import (
     outputs_lanes_modal_parallel,
     step_lanes_modal,
     step_lanes_modal_parallel,
+    work_size,
 )
 from .kernel import clip_commands, outputs_lanes, step_lanes
 from .normaliser_cache import _MEMORY as _NORMALISER_MEMORY
@@ -84,8 +85,9 @@ class Simulator:
         state = [("q", (L, 27), np.complex128), ("zb", (L, 6), np.float64),
                  ("w", (L, N_DEVICES), np.float64), ("u", (L, N_DEVICES), np.float64),
                  ("r", (L, N_DEVICES), np.float64), ("cache", (L, N_DEVICES, 7), np.float64),
-                 ("y", (L, N_OUTPUTS), np.float64)]
-        #: per-lane state in one buffer (see :mod:`.arena`): q, z_b, w, u, r, cache, y
+                 ("y", (L, N_OUTPUTS), np.float64), ("work", (L, work_size(27)), np.float64)]
+        #: per-lane state in one buffer (see :mod:`.arena`): q, z_b, w, u, r, cache, y, and
+        #: the fast step's scratch ``work`` (content never read)
         self.state = Arena(state)
         self._cache[:] = np.nan
         self._z = np.zeros((L, N_STATE))
@@ -146,7 +148,7 @@ class Simulator:
             step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
                        ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
                        self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
-                       self.w_step)
+                       self.w_step, self.state.views["work"])
         else:
             step_lanes(self._z, self.w, self.u, self.r, self._cache, commands, ag0, ag1, act,
                        self._Phi, self._Gg, self._Gf, self._P, self._p, self._decay,
