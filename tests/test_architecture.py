@@ -37,7 +37,7 @@ ALLOWED: dict[str, set[str]] = {
     "cli": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "identification",
             "baselines", "agents", "sweeps", "package", UTIL, "cli"},
 }
-TOP_LEVEL = {"compiled": UTIL, "atomic": UTIL, "policy": UTIL, "errors": UTIL, "cli": "cli", "cli_train": "cli",
+TOP_LEVEL = {"compiled": UTIL, "borrow": UTIL, "atomic": UTIL, "policy": UTIL, "errors": UTIL, "cli": "cli", "cli_train": "cli",
              "policy_names": "cli"}
 
 

@@ -38,7 +38,7 @@ def test_borrowed_array_is_the_same_array_without_reference_counting():
     (rows, slices, reshapes, dtype views), and the caller's array is intact afterwards."""
     from numba import njit
 
-    from mr_isolation_env.sim.borrow import borrowed
+    from mr_isolation_env.borrow import borrowed
 
     @njit
     def fill_and_sum(buf, mat):
@@ -64,3 +64,29 @@ def test_borrowed_array_is_the_same_array_without_reference_counting():
     for _ in range(1000):  # counts stay balanced: the arrays survive repeated calls
         fill_and_sum(buf, mat)
     assert mat.sum() == 66.0 and buf.flags.owndata
+
+
+def test_borrowed_shaped_equals_reshape():
+    """``borrowed_shaped`` gives the array ``reshape`` gives (values, shape, strides, the
+    same memory), for the ranks and dtype views the fused step uses."""
+    from numba import njit
+
+    from mr_isolation_env.borrow import borrowed_shaped
+
+    @njit
+    def both(buf, n):
+        a = borrowed_shaped(buf[2:14], (2, n))
+        b = buf[2:14].reshape((2, n))
+        c = borrowed_shaped(buf[0:24], (2, 3, 4))
+        d = buf[0:24].reshape((2, 3, 4))
+        z = borrowed_shaped(buf[0:12].view(np.complex128), (3, 2))
+        a[1, 5] = -1.0  # writes reach the buffer
+        return a.copy(), b.copy(), c.copy(), d.copy(), z.copy(), a.strides, b.strides, c.strides, d.strides
+
+    buf = np.arange(24.0)
+    a, b, c, d, z, sa, sb, sc, sd = both(buf, 6)
+    assert a.shape == b.shape == (2, 6) and sa == sb
+    assert c.shape == d.shape == (2, 3, 4) and sc == sd
+    assert np.array_equal(a, b) and np.array_equal(c, d)
+    assert np.array_equal(z, buf[0:12].view(np.complex128).reshape(3, 2))
+    assert buf[13] == -1.0

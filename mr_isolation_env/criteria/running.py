@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..compiled import PARALLEL_MIN_LANES, renamed
+from ..borrow import borrowed
 from .indices import J_NAMES, ResponsePeaks
 from ..plant.responses import OUTPUTS
 
@@ -125,6 +126,7 @@ def accumulate_lanes(y, ag, first, active, acc, norm, weights, dt, terms, reward
     ``first[l]`` starts lane l afresh (its t = 0 sample); terms (L, 9) and reward (L,)
     receive the step's integrands and −Σ w_j q_j.
     """
+    y, ag, acc, norm, terms = borrowed(y), borrowed(ag), borrowed(acc), borrowed(norm), borrowed(terms)
     for l in range(y.shape[0]):
         if active[l]:
             _accumulate_lane(l, y, ag, first, acc, norm, weights, dt, terms, reward)
@@ -154,7 +156,11 @@ assert len(J_NAMES) == 9
 def _observe_lanes(y, ag, u, first, active, acc, norm, weights, dt, terms, reward,
                    src, inv_scale, bound, obs):
     """accumulate_lanes, then the scaled, clipped observation of every lane (see
-    :func:`.observation.source_index`); returns True if any sample is non-finite."""
+    :func:`.observation.source_index`); returns True if any sample is non-finite. The
+    lane arrays are :func:`..borrow.borrowed` (arguments): row views cost no
+    reference counting."""
+    y, ag, u, acc, norm, terms = borrowed(y), borrowed(ag), borrowed(u), borrowed(acc), borrowed(norm), borrowed(terms)
+    obs = borrowed(obs)
     nbad = 0
     for l in prange(y.shape[0]):
         if active[l]:

@@ -20,7 +20,7 @@ from numba import njit, prange
 from numba.extending import register_jitable
 
 from ..compiled import FASTMATH, renamed
-from .borrow import borrowed
+from ..borrow import borrowed
 from .kernel import (
     N_DEV,
     devices_correct,
@@ -82,7 +82,7 @@ def _step_lanes_modal(q, zb, w, u, r, cache, cmd, ag0, ag1, active, lam_h, Gg, G
     q (L,27) complex modal state; zb (L,6) base states; w, u, r (L,16);
     cache (L,16,7): [u at the step's midpoint, ρ, σ, n, u at the sub-step's end, κ_ẋ, κ_w];
     work (L, :func:`work_size`) scratch (its content is not read). The lane arrays are
-    :func:`.borrow.borrowed` (arguments, held by the caller), so their row views cost no
+    :func:`..borrow.borrowed` (arguments, held by the caller), so their row views cost no
     reference counting.
 
     The complex products are written out in real arithmetic, operation for operation
@@ -182,7 +182,10 @@ def _outputs_lanes_modal(qf, zb, r, Cb, Cm, rows_m, Dr, y):
 def _outputs_active_lanes(qf, zb, r, Cb, Cm, rows_m, Dr, y, active):
     """:func:`outputs_lanes_modal` for the lanes where ``active`` is set, one lane at a time
     (the same compiled function on one-lane slices: the same samples to the bit); the other
-    lanes' rows of ``y`` are left as they are (a frozen lane's sample does not change)."""
+    lanes' rows of ``y`` are left as they are (a frozen lane's sample does not change).
+    The arrays are :func:`..borrow.borrowed` (arguments): the one-lane slices cost no
+    reference counting."""
+    qf, zb, r, y = borrowed(qf), borrowed(zb), borrowed(r), borrowed(y)
     for l in prange(qf.shape[0]):
         if active[l]:
             s = slice(l, l + 1)

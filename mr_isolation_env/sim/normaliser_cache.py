@@ -60,7 +60,7 @@ FIELDS = tuple(f.name for f in dataclasses.fields(ResponsePeaks))
 MEMORY_ENTRIES = 4096
 #: modules (relative to the package) whose source enters the disk key
 CODE_MODULES = ("sim/fast_kernel.py", "sim/kernel.py", "sim/simulation.py", "sim/batch_runner.py",
-                "sim/open_loop.py", "sim/borrow.py", "plant/damper.py",
+                "sim/open_loop.py", "borrow.py", "plant/damper.py",
                 "sim/arena.py", "criteria/running.py", "criteria/indices.py", "plant/model.py",
                 "plant/responses.py", "plant/building.py", "compiled.py")
 PACKAGE = Path(__file__).resolve().parents[1]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .borrow import borrowed
+from ..borrow import borrowed, borrowed_shaped
 from .fast_kernel import outputs_lanes_modal, step_lanes_modal
 from .kernel import clip_commands
 from ..criteria.objective import running_objective
@@ -56,7 +56,7 @@ def env_step(state, consts, index, env, action, ground, k, y_hist, volt_hist, cm
     receive row k (command) or k + 1 (sample, voltage); ``obs32`` the float32
     observation. Returns OK, BAD_ACTION or BAD_RESPONSE.
 
-    The arguments are :func:`.borrow.borrowed` (the caller holds them for the call), so the
+    The arguments are :func:`..borrow.borrowed` (the caller holds them for the call), so the
     ~40 views below and the kernels' row views cost no reference counting.
     """
     state, consts, env, ground = borrowed(state), borrowed(consts), borrowed(env), borrowed(ground)
@@ -66,34 +66,35 @@ def env_step(state, consts, index, env, action, ground, k, y_hist, volt_hist, cm
     rows_m, src = _part(index, index, 3), _part(index, index, 4)
     nd = volt_hist.shape[1]
     ny = y_hist.shape[1]
-    q = _part(state, so, 0).view(np.complex128).reshape((1, -1))
-    zb = _part(state, so, 1).reshape((1, 6))
-    w = _part(state, so, 2).reshape((1, nd))
-    u = _part(state, so, 3).reshape((1, nd))
-    r = _part(state, so, 4).reshape((1, nd))
-    cache = _part(state, so, 5).reshape((1, nd, 7))
-    y = _part(state, so, 6).reshape((1, ny))
-    work = _part(state, so, 7).reshape((1, -1))
-    nm = q.shape[1]
-    lam_h = _part(consts, co, 0).view(np.complex128)
-    Gg = _part(consts, co, 1).view(np.complex128).reshape((nm, 2))
-    Gf = _part(consts, co, 2).view(np.complex128).reshape((nm, 3))
-    Vb = _part(consts, co, 3).view(np.complex128).reshape((6, nm))
-    Gfb = _part(consts, co, 4).reshape((6, 3))
-    P = _part(consts, co, 5).reshape((nd, 3))
-    p = _part(consts, co, 6).reshape((nd, -1))
-    Cb = _part(consts, co, 7).reshape((ny, 6))
-    Cm = _part(consts, co, 8).reshape((rows_m.shape[0], 2 * nm))
-    Dr = _part(consts, co, 9).reshape((ny, nd))
-    sc = _part(consts, co, 10)
+    nm = (so[1] - so[0]) // 2  # modes (complex: two floats each)
+    nr = rows_m.shape[0]
     no = src.shape[0]
-    acc = _part(env, eo, 0).reshape((1, -1))
-    norm = _part(env, eo, 1).reshape((1, -1))
+    q = borrowed_shaped(_part(state, so, 0).view(np.complex128), (1, nm))
+    zb = borrowed_shaped(_part(state, so, 1), (1, 6))
+    w = borrowed_shaped(_part(state, so, 2), (1, nd))
+    u = borrowed_shaped(_part(state, so, 3), (1, nd))
+    r = borrowed_shaped(_part(state, so, 4), (1, nd))
+    cache = borrowed_shaped(_part(state, so, 5), (1, nd, 7))
+    y = borrowed_shaped(_part(state, so, 6), (1, ny))
+    work = borrowed_shaped(_part(state, so, 7), (1, so[8] - so[7]))
+    lam_h = _part(consts, co, 0).view(np.complex128)
+    Gg = borrowed_shaped(_part(consts, co, 1).view(np.complex128), (nm, 2))
+    Gf = borrowed_shaped(_part(consts, co, 2).view(np.complex128), (nm, 3))
+    Vb = borrowed_shaped(_part(consts, co, 3).view(np.complex128), (6, nm))
+    Gfb = borrowed_shaped(_part(consts, co, 4), (6, 3))
+    P = borrowed_shaped(_part(consts, co, 5), (nd, 3))
+    p = borrowed_shaped(_part(consts, co, 6), (nd, (co[7] - co[6]) // nd))
+    Cb = borrowed_shaped(_part(consts, co, 7), (ny, 6))
+    Cm = borrowed_shaped(_part(consts, co, 8), (nr, 2 * nm))
+    Dr = borrowed_shaped(_part(consts, co, 9), (ny, nd))
+    sc = _part(consts, co, 10)
+    acc = borrowed_shaped(_part(env, eo, 0), (1, eo[1] - eo[0]))
+    norm = borrowed_shaped(_part(env, eo, 1), (1, eo[2] - eo[1]))
     weights = _part(env, eo, 2)
-    terms = _part(env, eo, 3).reshape((1, -1))
+    terms = borrowed_shaped(_part(env, eo, 3), (1, eo[4] - eo[3]))
     reward = _part(env, eo, 4)
     inv_scale = _part(env, eo, 5)
-    obs = _part(env, eo, 6).reshape((1, no))
+    obs = borrowed_shaped(_part(env, eo, 6), (1, no))
     esc = _part(env, eo, 7)
 
     cmd = cmd_hist[k:k + 1]
@@ -135,8 +136,8 @@ def env_step_reward(state, consts, index, env, action, ground, k, y_hist, volt_h
     eo = _part(index, index, 2)
     reward = _part(env, eo, 4)[0]
     if _part(env, eo, 7)[2] != 0.0:
-        acc = _part(env, eo, 0).reshape((1, -1))
-        norm = _part(env, eo, 1).reshape((1, -1))
+        acc = borrowed_shaped(_part(env, eo, 0), (1, eo[1] - eo[0]))
+        norm = borrowed_shaped(_part(env, eo, 1), (1, eo[2] - eo[1]))
         w_val = _part(env, eo, 9)
         before = w_val[0]
         running_objective(acc, norm, _part(env, eo, 10), _part(env, eo, 8),
