@@ -6,6 +6,7 @@ policy names (ARCHITECTURE.md).
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import warnings
 from enum import Enum
@@ -176,8 +177,7 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
         return _evaluate_robust(factories, suite, orients, records, structure, intensity, n_sub,
                                 randomise, draws, seed, scenario, fmt, out)
     total = progress_total(suite, records, None, orients, len(factories))
-    _freeze_heap()
-    with _progress(total, "simulating") as bar:
+    with _progress(total, "simulating") as bar, _frozen_heap():
         task = bar.add_task("sim", total=total)
         with warnings.catch_warnings():  # reported below, as one plain line
             warnings.simplefilter("ignore", StrokeWarning)
@@ -194,19 +194,25 @@ def evaluate(policies: str = POLICIES_OPT, records: Optional[Path] = RECORDS_OPT
                            record="El Centro", orientation=orients[0])
 
 
-def _freeze_heap() -> None:
-    """Move every object alive now (the imported modules: ~10⁶ objects with pandas,
-    numba, scipy, Gymnasium) out of the garbage collector's reach (``gc.freeze``).
+@contextlib.contextmanager
+def _frozen_heap():
+    """Keep every object alive on entry (the imported modules: ~10⁶ objects with pandas,
+    numba, scipy, Gymnasium) out of the garbage collector's reach while the block runs
+    (``gc.freeze``; ``gc.unfreeze`` on exit).
 
     The simulation loop allocates small containers at every step, and each collection of
     the oldest generation walked the whole import heap: 6 % of the default ``evaluate``'s
-    CPU time on the development VM (perf: ``gc_collect_main``, ``visit_decref``,
-    ``visit_reachable``; issue #22). Only this command's process is affected; objects
-    created later are collected as usual."""
+    samples on the development VM (perf: ``gc_collect_main``, ``visit_decref``,
+    ``visit_reachable``), 6.35 s → 5.5 s with one thread (issue #22). Objects created in
+    the block are collected as usual."""
     import gc
 
     gc.collect()
     gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def _emit(fmt: Fmt, out: Optional[Path], show_rich, text_of) -> None:

@@ -207,6 +207,7 @@ class MRBaseIsolationEnv(gym.Env):
         ar = self._arena
         # where step's info reads the terms and W(t) in the arena's buffer (plain ints)
         self._terms_at = int(ar.offsets[ENV_ARRAYS.index("terms")])
+        self._terms_end = self._terms_at + len(TERM_NAMES)
         self._wval_at = int(ar.offsets[ENV_ARRAYS.index("w_val")])
         self._inv_scale[:] = 1.0 / self.sensors.layout.scale
         self._obs32 = np.zeros(n_obs, dtype=np.float32)
@@ -417,7 +418,7 @@ class MRBaseIsolationEnv(gym.Env):
         terminated = stroke or record_end
         truncated = ended and not record_end
         buf = self._arena.buffer
-        info = self._info(buf[self._terms_at:self._terms_at + 9].tolist(), buf.item(self._wval_at))
+        info = self._info(buf[self._terms_at:self._terms_end].tolist(), buf.item(self._wval_at))
         if terminated or truncated:
             info["J"] = self.episode_criteria()
             info["peaks"] = self.episode_peaks()

@@ -96,7 +96,7 @@ class MRBaseIsolationVectorEnv(VectorEnv):
                                         self.config["n_sub"])
         self.sensors = t.sensors
         self._weights = t._weights
-        self.objective_weights, self._objective = t.objective_weights, t._objective
+        self.objective_weights, self._objective = t.objective_weights.copy(), t._objective
         self._wval = np.zeros(L)
         self._records = t._records
         self._orients = tuple(self.config["orientations"])
