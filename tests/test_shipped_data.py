@@ -71,11 +71,11 @@ def test_package_data_holds_notice_and_licence():
 def test_shipped_data_load_in_milliseconds():
     from mr_isolation_env.ground_motions import suites
 
-    suites._shipped_benchmark.cache_clear()
-    benchmark_superstructure.cache_clear()
+    # the uncached loaders (``__wrapped__``): clearing the caches instead would hand later
+    # tests new objects where a session fixture holds the old ones (identity checks)
     t = time.perf_counter()
-    load_suite("benchmark")
-    benchmark_superstructure()
+    suites._shipped_benchmark.__wrapped__()
+    benchmark_superstructure.__wrapped__()
     assert time.perf_counter() - t < 0.2
 
 
