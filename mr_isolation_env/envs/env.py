@@ -231,8 +231,17 @@ class MRBaseIsolationEnv(gym.Env):
     _reward = property(lambda self: self._arena.views["reward"])
     _inv_scale = property(lambda self: self._arena.views["inv_scale"])
     _obs = property(lambda self: self._arena.views["obs"])
-    #: weights of J1..J9 in the objective W (9,) (the reward's, see reward_kernel_weights)
-    objective_weights = property(lambda self: self._arena.views["objective_weights"])
+    @property
+    def objective_weights(self) -> np.ndarray:
+        """Weights of J1..J9 in the objective W (9,) (the reward's, see
+        :func:`reward_kernel_weights`); a view of the arena the fused step reads, so an
+        assignment writes into it."""
+        return self._arena.views["objective_weights"]
+
+    @objective_weights.setter
+    def objective_weights(self, value) -> None:
+        self._arena.views["objective_weights"][:] = value
+
     _wval = property(lambda self: self._arena.views["w_val"])      # W(t) (1,)
     _n_total = property(lambda self: self._arena.views["n_total"])  # samples of the record (1,)
 
