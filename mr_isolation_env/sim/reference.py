@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plant.damper import _kw
+from ..plant.damper import kappa_w
 from ..plant.model import BuildingModel
 from .simulation import DT
 
@@ -22,8 +22,7 @@ def device_forces(model: BuildingModel, y: np.ndarray) -> np.ndarray:
     P, p = model.P, model.damper.values
     d, dv = P @ y[24:27], P @ y[51:54]
     w, u = y[54:70], y[70:86]
-    t = np.ascontiguousarray(p, dtype=float).reshape(1, -1)  # a one-row table (damper._kw)
-    kw = np.vectorize(lambda x: _kw(float(x), t, 0))(u)
+    kw = kappa_w(u, p)
     return p[0] * d + (p[1] + p[2] * u) * dv + kw * w
 
 
@@ -35,7 +34,6 @@ def reference_constant_voltage(model: BuildingModel, ground: np.ndarray, t_end: 
     A, Bg, Bf = model.continuous
     P = model.P
     p = model.damper.values
-    table = np.ascontiguousarray(p, dtype=float).reshape(1, -1)  # a one-row table (damper._kw)
     eta = model.damper.eta
     t_g = np.arange(len(ground)) * DT
     from scipy.integrate import solve_ivp
@@ -45,7 +43,7 @@ def reference_constant_voltage(model: BuildingModel, ground: np.ndarray, t_end: 
         n = p[3] + p[4] * np.exp(-p[5] * u)
         rho = p[6] + p[7] * np.exp(-p[8] * u)
         sig = p[9] + p[10] * np.exp(-p[11] * u)
-        kw = np.array([_kw(float(x), table, 0) for x in u])
+        kw = kappa_w(u, p)
         return kxd, n, rho, sig, kw
 
     def rhs(t, x):

@@ -121,6 +121,7 @@ class Simulator:
     _zb = property(lambda self: self.state.views["zb"])
     _y = property(lambda self: self.state.views["y"])
     _cache = property(lambda self: self.state.views["cache"])
+    _work = property(lambda self: self.state.views["work"])  # the fast step's scratch
 
     @property
     def z(self) -> np.ndarray:
@@ -148,7 +149,7 @@ class Simulator:
             step_modal(self._q, self._zb, self.w, self.u, self.r, self._cache, commands,
                        ag0, ag1, act, m.lam_h, m.Gg, m.Gf, m.Vb, m.Gfb, self._P, self._p,
                        self._decay, self._decay_step_half, self.n_sub, self.model.with_devices,
-                       self.w_step, self.state.views["work"])
+                       self.w_step, self._work)
         else:
             step_lanes(self._z, self.w, self.u, self.r, self._cache, commands, ag0, ag1, act,
                        self._Phi, self._Gg, self._Gf, self._P, self._p, self._decay,
