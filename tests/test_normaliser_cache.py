@@ -325,3 +325,16 @@ def test_evaluation_rows_are_the_same_from_the_cache(monkeypatch, tmp_cache):
         assert df.to_csv() == first.to_csv()
         js = list(harness.J_NAMES)
         assert df[js].to_numpy().tobytes() == first[js].to_numpy().tobytes()
+
+
+def test_open_loop_cache_rejects_bad_commands_and_stores_nothing(short_ground, tmp_cache):
+    model = BuildingModel()
+    c = CountingOpenLoop(model)
+    with pytest.raises(ValueError, match=r"commands must have shape \(16,\) or \(2, 16\)"):
+        open_loop(model, [short_ground] * 2, np.zeros((3, 16)), c)
+    bad = np.zeros(16)
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match="commands must be finite"):
+        open_loop(model, [short_ground], bad, c)
+    assert c.lanes == 1 and not (tmp_cache / "normalisers").exists()
+    assert not nc._MEMORY

@@ -273,14 +273,19 @@ def cached_open_loop_peaks(model: Any, grounds: Sequence[np.ndarray], commands: 
                            disk: bool = True,
                            progress: Callable[[int], None] | None = None) -> list[ResponsePeaks]:
     """Peaks of ``model`` with its devices under a constant command per lane (``commands``
-    (L, 16), already clipped to [0, 1]; one ground per lane), from the same stores as
+    (L, 16) or (16,) for all, normalised voltages; one ground per lane; a wrong shape
+    raises ``ValueError`` and a non-finite command ``compute``'s error, with nothing stored), from the same stores as
     :func:`cached_peaks` (no shipped entries: memory and disk) or
     ``compute(missing_grounds, their_commands, progress)``
     (:func:`.open_loop.run_open_loop_peaks`). The passive policies' rows of the evaluation
     are such runs: the same numbers on every run for a given building, record, orientation,
     intensity, command, dt, n_sub and w_step — all of which enter the key."""
     grounds = [np.ascontiguousarray(g, dtype=np.float64) for g in grounds]
-    commands = np.ascontiguousarray(commands, dtype=np.float64).reshape(len(grounds), -1)
+    c = np.asarray(commands, dtype=np.float64)
+    if c.shape not in ((16,), (len(grounds), 16)):
+        raise ValueError(f"commands must have shape (16,) or ({len(grounds)}, 16) (one row per "
+                         f"ground), got {c.shape}")
+    commands = np.ascontiguousarray(np.broadcast_to(c, (len(grounds), 16)))
     m = model_digest(model, uncontrolled=False)
     keys = [open_loop_key(m, ground_digest(g), c, dt, n_sub, w_step)
             for g, c in zip(grounds, commands)]
