@@ -3,7 +3,7 @@
 Computed from what the agent observes alone — its measured fields (``AgentSpec.observation``,
 after the env's sensor noise and delay) and its own previous action — so a deployed policy
 reproduces them on a real building: :class:`agents.interface.AgentInterface` appends them in
-training (:class:`agents.vec_env.SB3VecEnv`) and in evaluation (:class:`agents.loading.AgentPolicy`)
+training (:class:`agents.sb3.vec_env.SB3VecEnv`) and in evaluation (:class:`agents.sb3.loading.AgentPolicy`)
 alike, as it does the frame stack. Units: every measured element m is the env's scaled
 measurement, its physical value (m, m/s, rad, kN, m/s²) divided by the field's fixed scale
 (:data:`mr_isolation_env.plant.observation.FIELD_SCALES`; e.g. ``force`` in units of 1000 kN);

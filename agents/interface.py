@@ -1,6 +1,6 @@
 """The agent's view of the env and its effect on it, batched over lanes — one object used
-in training (inside :class:`agents.vec_env.SB3VecEnv`) and in evaluation (inside
-:class:`agents.loading.AgentPolicy`), so an agent is evaluated exactly as it was trained.
+in training (inside :class:`agents.sb3.vec_env.SB3VecEnv`) and in evaluation (inside
+:class:`agents.sb3.loading.AgentPolicy`), so an agent is evaluated exactly as it was trained.
 
 ``observe(env_obs, restarted)`` maps the env's observation (L, n_env) — whatever layout
 the env has, as long as it holds the agent's fields — to the agent's (L, n_agent): its
@@ -14,7 +14,7 @@ new episode (``restarted``) have their history, filter and the policies' estimat
 state cleared.
 
 The base policies are resolved by name with ``resolve`` (name -> factory(env) -> policy;
-:func:`agents.loading.policy_factory` in training and evaluation, so ``agent:NAME``,
+:func:`agents.sb3.loading.policy_factory` in training and evaluation, so ``agent:NAME``,
 ``sb3:PATH`` and form names work); without it, scripted names and forms over them.
 """
 

@@ -1,7 +1,7 @@
 """What defines a learned agent: its env, observation, action form and algorithm (one JSON).
 
 An :class:`AgentSpec` is saved beside every trained model (``agent.json``) and is all
-:mod:`agents.loading` needs to rebuild the agent's view of the env, so ``sb3:PATH``
+:mod:`agents.sb3.loading` needs to rebuild the agent's view of the env, so ``sb3:PATH``
 evaluates exactly as trained. Every field is checked on construction; a bad value raises
 ``ValueError`` naming the field and the valid choices.
 
@@ -33,14 +33,14 @@ checked when the agent's interface is built:
 ``action_smoothing`` = α in [0, 1) filters the agent's action once per agent step,
 a_eff = α·a_prev,eff + (1 − α)·a (a new episode starts from its first action), in
 training and evaluation alike. ``action_rate_penalty`` = c ≥ 0 (training only, in
-:class:`agents.vec_env.SB3VecEnv`) subtracts c·mean_k((a_t,k − a_t−1,k)²) from each
+:class:`agents.sb3.vec_env.SB3VecEnv`) subtracts c·mean_k((a_t,k − a_t−1,k)²) from each
 agent step's reward (the agent's raw actions, clipped to [−1, 1]; none on an
 episode's first step).
 
 Issue 27: ``history_lags`` (control steps ≥ 1), ``history_stats`` (``"peak"``, ``"rms"``) and
 ``previous_action`` append deployable history features (:mod:`agents.history`);
 ``privileged_critic`` gives PPO, SAC, TD3 (and A2C) a critic that also sees the privileged
-fields (:mod:`agents.privileged`) while the actor sees ``observation`` alone;
+fields (:mod:`agents.sb3.privileged`) while the actor sees ``observation`` alone;
 ``reward_energy`` = λ_E ≥ 0 adds the dense dissipated-energy bonus and
 ``reward_max_discount`` = γ_max in (0, 1] replaces the peak part of the objective reward by its
 max-reward form (:mod:`mr_isolation_env.criteria.reward_forms`, training only).
@@ -65,7 +65,7 @@ BASE_POLICIES = ("hierarchical", "clipped-optimal")
 #: value groups of the blend and gains forms (baselines.forms.GROUP_SIZES)
 FORM_GROUPS = {"blend": ("direction", "location"), "gains": ("direction", "location", "device")}
 FEATURES = ("lqg",)
-#: the algorithms a privileged critic is built for (agents.privileged)
+#: the algorithms a privileged critic is built for (agents.sb3.privileged)
 PRIVILEGED_ALGORITHMS = ("ppo", "sac", "td3", "a2c")
 #: what a privileged critic sees besides the actor's observation (env state fields, all
 #: privileged: docs/env.md "State fields")
@@ -175,7 +175,7 @@ class AgentSpec:
         elif self.groups is not None:
             raise ValueError(f"groups: only the 'blend' and 'gains' forms have them (action={self.action!r})")
         if self.action == "modulate":
-            from .structured import FEATURES
+            from .search.structured import FEATURES
 
             if not self.modulate:
                 raise ValueError(f"action='modulate' needs modulate: feature names, of {', '.join(FEATURES)}")

@@ -144,7 +144,7 @@ TRAIN_STEPS = 8192
 TRAINING_BASE = CLOCKS + f"""
 import tempfile
 from agents.spec import AgentSpec
-from agents.train import train
+from agents.sb3.train import train
 spec = AgentSpec(algorithm="ppo", val_suite=None, action="residual", base="hierarchical",
                  features=("lqg",), action_repeat=4)
 with tempfile.TemporaryDirectory() as out:

@@ -7,7 +7,7 @@ rollouts (4 096 env steps an iteration), 5 epochs of 1 024-sample minibatches, a
 MLP, one PyTorch thread in this process (``torch.set_num_threads(1)``) and one in each Ray
 worker (``sweeps.runner.WORKER_ENV``):
 
-* ``sb3`` — SB3 PPO built as ``agents.train`` builds it (shipped ``ppo.yml``, VecNormalize);
+* ``sb3`` — SB3 PPO built as ``agents.sb3.train`` builds it (shipped ``ppo.yml``, VecNormalize);
 * ``rllib`` / ``rllib, 1 remote runner`` — ``sweeps.rllib.ppo_config`` of this tree, the env
   runner in this process (``num_env_runners: 0``, the shipped setting) or in one Ray actor;
 * ``BASE`` / ``BASE, local runner`` — ``sweeps/rllib.py`` and ``rllib_ppo.yml`` of the
@@ -41,12 +41,12 @@ STEPS = 4096  # env steps an iteration: 16 lanes x 256 (SB3 n_steps, RLlib rollo
 
 
 def sb3_contender():
-    """SB3 PPO as agents.train builds it; returns ``iterate() -> env steps`` (one rollout + update)."""
+    """SB3 PPO as agents.sb3.train builds it; returns ``iterate() -> env steps`` (one rollout + update)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.spec import AgentSpec
-    from agents.vec_env import SB3VecEnv
-    from agents.zoo import algorithm_class, load_hyperparams, split_hyperparams
+    from agents.sb3.vec_env import SB3VecEnv
+    from agents.sb3.zoo import algorithm_class, load_hyperparams, split_hyperparams
 
     spec = AgentSpec(algorithm="ppo", val_suite=None)
     run, kwargs = split_hyperparams(load_hyperparams("ppo"), n_actions=spec.action_size)

@@ -13,7 +13,7 @@ import sys
 import tempfile
 
 from agents.spec import AgentSpec
-from agents.train import train
+from agents.sb3.train import train
 from mr_isolation_env.evaluation.bench import machine
 
 if __name__ == "__main__":

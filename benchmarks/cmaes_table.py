@@ -14,8 +14,8 @@ import json
 import sys
 from functools import partial
 
-from agents.search import t_interval
-from agents.structured import StructuredPolicy
+from agents.search.cmaes import t_interval
+from agents.search.structured import StructuredPolicy
 from baselines import POLICY_NAMES, policy_factory
 from mr_isolation_env.criteria.indices import J_NAMES
 from mr_isolation_env.evaluation.harness import evaluate

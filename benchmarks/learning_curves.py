@@ -33,7 +33,7 @@ def main(argv: list[str]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from agents.search import objective
+    from agents.search.cmaes import objective
     from mr_isolation_env.atomic import write_atomic_with
     from mr_isolation_env.criteria.indices import J_NAMES
     from mr_isolation_env.evaluation.harness import evaluate

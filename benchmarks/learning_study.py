@@ -7,13 +7,13 @@ against their start, the best constant action of the form and the classical cont
 
 What it does (every step skips what its run folder already holds, so it resumes):
 
-1. **Train** each (algorithm, seed) with :func:`agents.train.train` on ``out-of-sample-train``
+1. **Train** each (algorithm, seed) with :func:`agents.sb3.train.train` on ``out-of-sample-train``
    (the spec: :func:`study_spec`; hyper-parameters ``agents/hyperparams/<algo>_blend.yml``),
    validating on ``out-of-sample-val`` every ``--eval-every`` env steps *and at step 0* (the
    agent's start), keeping the best model by the validation score. ``--workers`` runs in
    parallel (one process per run, one torch and one numba thread each).
 2. **Controls on validation**: the best constant action of the form (grid search,
-   :mod:`agents.constant`), the form's neutral (its base policy) and both classical
+   :mod:`agents.sb3.constant`), the form's neutral (its base policy) and both classical
    controllers.
 3. **Test** once on the 14 benchmark cases: each seed's selected model, the best constant,
    the classical controllers; seed means with two-level bootstrap intervals and paired
@@ -67,7 +67,7 @@ def study_spec(algo: str, end_of_record: str = "truncate", time_field: bool = Tr
 
 def _train_one(job: dict[str, Any]) -> dict[str, Any]:
     os.environ.setdefault("MR_ISOLATION_THREADS", "1")
-    from agents.train import train
+    from agents.sb3.train import train
 
     out = Path(job["out"])
     meta = out / "agent.json"
@@ -94,8 +94,8 @@ def _validation_controls(cache: Path, form: str) -> dict[str, Any]:
     """Best constant (grid) and the classical controllers on validation, cached in ``cache``."""
     if cache.is_file() and json.loads(cache.read_text()).get("form") == form:
         return json.loads(cache.read_text())
-    from agents.constant import constant_grid, score_of
-    from agents.search import CaseSet
+    from agents.sb3.constant import constant_grid, score_of
+    from agents.search.cmaes import CaseSet
     from mr_isolation_env.atomic import write_text_atomic
 
     cases = CaseSet("out-of-sample-val")

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from agents.spec import AgentSpec
-from agents.train import train
+from agents.sb3.train import train
 
 
 def main() -> None:

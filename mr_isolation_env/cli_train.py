@@ -220,7 +220,7 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
         to whole rollouts (n_steps × n_envs for PPO), and says so."""
         try:
             from agents.spec import AgentSpec
-            from agents.train import TrainingInterrupted, train as run
+            from agents.sb3.train import TrainingInterrupted, train as run
         except ImportError as exc:
             raise typer.BadParameter(f"training needs {TRAIN_EXTRA}: {exc}", param_hint="--algo") from None
         suite_list = _split(suites)
@@ -303,7 +303,7 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
         """Direct policy search (CMA-ES) of the structured controller, out of sample
         (docs/agents.md; needs the \\[train] extra for `cma`)."""
         try:
-            from agents.search import main as run
+            from agents.search.cmaes import main as run
         except ImportError as exc:
             raise typer.BadParameter(f"the search needs {TRAIN_EXTRA}: {exc}", param_hint="--seeds") from None
         try:
@@ -330,7 +330,7 @@ def register(app: typer.Typer, policy_factories: Callable[[str], dict]) -> None:
                 raise typer.BadParameter(str(exc), param_hint="--randomise") from None
             argv += ["--randomise", randomise]
         if x0_from is not None:
-            from agents.search import load_result
+            from agents.search.cmaes import load_result
 
             try:
                 load_result(x0_from)["params"]["weights"]

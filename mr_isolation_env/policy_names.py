@@ -2,8 +2,8 @@
 
 The one place (with :mod:`.cli`) that knows the scripted baselines and the learned
 agents (ARCHITECTURE.md): ``"passive-off"``, ``"hierarchical"``, … come from
-:mod:`baselines.registry`; ``"sb3:PATH"`` (a model saved by :mod:`agents.train`) and
-``"agent:NAME"`` (an agent shipped in the package) from :mod:`agents.loading`, imported
+:mod:`baselines.registry`; ``"sb3:PATH"`` (a model saved by :mod:`agents.sb3.train`) and
+``"agent:NAME"`` (an agent shipped in the package) from :mod:`agents.sb3.loading`, imported
 only when such a name is asked for, so the core install works without the ``[train]``
 extra; ``"rllib:RUN"`` (a run folder of :func:`sweeps.rllib.train_rllib`) from
 :mod:`sweeps.rllib`, which needs the ``[ray]`` extra. Unknown names raise ``KeyError``
@@ -70,7 +70,7 @@ def policy_factory(name: str) -> Factory:
         if not arg:
             raise KeyError(f"policy {name!r} names no {'model path' if prefix == 'sb3' else 'agent'}")
         try:
-            from agents import loading
+            from agents.sb3 import loading
         except ImportError as exc:
             raise KeyError(f"policy {name!r} needs the [train] extra "
                            f"(pip install 'mr-isolation-env[train]'): {exc}") from None

@@ -20,7 +20,7 @@ and calls ``gym.make_vec(..., vectorization_mode="vector_entry_point")``: the ru
 is the native vector env (``env_runner.env.unwrapped``), never a ``SyncVectorEnv`` of singles.
 
 **What the env runner is served** (the speed of RLlib's sampling is Python per lane-step,
-so the creator keeps that work out of it, as ``agents.vec_env.SB3VecEnv`` does for SB3):
+so the creator keeps that work out of it, as ``agents.sb3.vec_env.SB3VecEnv`` does for SB3):
 
 * the uncontrolled runs of the whole training pool are simulated up front
   (``warm_normalisers``), not lazily inside the first samples (2–3 s of 16 lanes' first reset);
@@ -61,7 +61,7 @@ from mr_isolation_env.atomic import write_text_atomic
 ENV_NAME = "MRBaseIsolation-v0"
 META = "rllib.json"
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "rllib_ppo.yml"
-#: training env config of the shipped hyper-parameters: out of sample, as agents.train
+#: training env config of the shipped hyper-parameters: out of sample, as agents.sb3.train
 DEFAULT_ENV_CONFIG: dict[str, Any] = {"suite": "out-of-sample-train"}
 
 
@@ -216,7 +216,7 @@ def train_rllib(out: str | Path = "runs/rllib-ppo", iterations: int = 10,
     save the run folder ``out`` (module docstring). Starts a local Ray (no dashboard)
     unless one runs or ``address`` / ``$RAY_ADDRESS`` names a cluster. ``torch_threads``:
     PyTorch's threads in this process, where the learner (and, with ``num_env_runners: 0``,
-    the env runner) runs — 1 by default, as ``agents.train`` (a 64×64 MLP gains nothing
+    the env runner) runs — 1 by default, as ``agents.sb3.train`` (a 64×64 MLP gains nothing
     from more, and loses much next to a busy core); Ray's workers run one thread each."""
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"iterations must be a whole number ≥ 1, got {iterations!r}")

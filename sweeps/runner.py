@@ -11,10 +11,10 @@ bit for bit (tests/test_ray.py).
   (:data:`~mr_isolation_env.evaluation.harness.COLUMNS`, ``label``) then ``trial``, any
   further columns of the run, and one column per swept axis that is not already a column
   (``intensity``, ``config.sensor_noise``, …; dict and list values as JSON text).
-* ``train`` trials call :func:`agents.train.train` into ``out_dir/trial-NNN`` (a run
+* ``train`` trials call :func:`agents.sb3.train.train` into ``out_dir/trial-NNN`` (a run
   folder loadable as ``sb3:out_dir/trial-NNN``), one row each: ``trial``, the axes,
   ``policy`` (the ``sb3:`` name), ``timesteps``, ``wall_s``, ``env_steps_per_s``, ``best_score``.
-* ``search`` trials call :func:`agents.search.search` (result JSON ``out_dir/trial-NNN.json``):
+* ``search`` trials call :func:`agents.search.cmaes.search` (result JSON ``out_dir/trial-NNN.json``):
   ``trial``, the axes, ``val_score``, ``wall_s``, ``path``.
 
 Ray: a local Ray with ``workers`` CPUs (default: the cores here) unless ``address`` (or
@@ -97,8 +97,8 @@ def _evaluate_trial(trial: Trial, resolve: Resolver) -> pd.DataFrame:
 
 def _train_trial(trial: Trial, resolve: Resolver) -> pd.DataFrame:
     from agents.spec import AgentSpec
-    from agents.train import train
-    from agents.zoo import load_hyperparams
+    from agents.sb3.train import train
+    from agents.sb3.zoo import load_hyperparams
 
     a = trial.args
     spec = AgentSpec.from_dict(dict(a.get("spec") or {}))
@@ -117,7 +117,7 @@ def _train_trial(trial: Trial, resolve: Resolver) -> pd.DataFrame:
 
 
 def _search_trial(trial: Trial, resolve: Resolver) -> pd.DataFrame:
-    from agents.search import search
+    from agents.search.cmaes import search
 
     a = dict(trial.args)
     out_dir = Path(a.pop("out_dir", "runs/sweep"))

@@ -118,10 +118,10 @@ def _episode_J(step, n_lanes):
     (dict(action="modulate", base=C, modulate=("hier", "sky")), C),
 ])
 def test_sb3_vec_env_at_the_neutral_action_reproduces_the_base(kw, base):
-    pytest.importorskip("stable_baselines3")  # the [train] extra (agents.vec_env needs it)
+    pytest.importorskip("stable_baselines3")  # the [train] extra (agents.sb3.vec_env needs it)
     from gymnasium.vector import AutoresetMode
 
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
     from mr_isolation_env.envs.vector_env import MRBaseIsolationVectorEnv
 
     spec = _spec(**kw)
@@ -157,8 +157,8 @@ def test_sb3_vec_env_at_the_neutral_action_reproduces_the_base(kw, base):
 
 
 def test_rate_penalty_and_smoothing_on_a_hand_made_sequence():
-    pytest.importorskip("stable_baselines3")  # the [train] extra (agents.vec_env needs it)
-    from agents.vec_env import SB3VecEnv
+    pytest.importorskip("stable_baselines3")  # the [train] extra (agents.sb3.vec_env needs it)
+    from agents.sb3.vec_env import SB3VecEnv
 
     seq = np.array([[-1.0, 0.5], [0.0, 0.5], [1.0, -0.5]])
     rewards = {}
@@ -179,7 +179,7 @@ def test_rate_penalty_and_smoothing_on_a_hand_made_sequence():
 def test_spec_checks_the_form_fields_and_old_specs_load():
     import json
 
-    from agents.loading import shipped_dir
+    from agents.sb3.loading import shipped_dir
     from agents.spec import AgentSpec
 
     old = json.loads((shipped_dir() / "ppo-s0" / "agent.json").read_text())["spec"]
@@ -203,7 +203,7 @@ def test_spec_checks_the_form_fields_and_old_specs_load():
 
 @pytest.mark.slow
 def test_a_tiny_ppo_trains_on_blend_and_loads_back(tmp_path):
-    from agents.train import train
+    from agents.sb3.train import train
 
     spec = _spec(action="blend", base=H, target=C, action_repeat=4)
     train(spec, 256, out=tmp_path / "run", n_envs=2, seed=0, tensorboard=False,
@@ -221,7 +221,7 @@ def test_a_tiny_ppo_trains_on_blend_and_loads_back(tmp_path):
 def test_sb3_vec_env_refuses_an_action_of_the_wrong_size_and_keeps_the_last():
     """A wrong-size action batch names the form's size and leaves the env as it was."""
     pytest.importorskip("stable_baselines3")
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     env = SB3VecEnv(2, spec=_spec(action="blend", base="hierarchical", target="agent:cmaes"), seed=0)
     env.reset()

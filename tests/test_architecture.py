@@ -18,6 +18,12 @@ PACKAGES = ("mr_isolation_env", "baselines", "agents", "sweeps")
 
 #: wing -> the wings it may import (besides itself)
 UTIL = "util"  # top-level leaves: compiled, atomic, policy, errors (import nothing of the project)
+#: the agents wings: the core (agents/*.py: spec, interface, history) and two subpackages
+AGENTS_CORE, AGENTS_SEARCH, AGENTS_SB3 = "agents", "agents.search", "agents.sb3"
+AGENTS_WINGS = (AGENTS_CORE, AGENTS_SEARCH, AGENTS_SB3)
+#: what every agents wing may import of the rest of the project
+BELOW_AGENTS = {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "baselines",
+                "package", UTIL}
 ALLOWED: dict[str, set[str]] = {
     UTIL: set(),
     "plant": {UTIL},
@@ -29,14 +35,20 @@ ALLOWED: dict[str, set[str]] = {
     "evaluation": {"plant", "criteria", "sim", "envs", "ground_motions", UTIL},
     # criteria and sim (below envs): the compiled whole-record loops (baselines/closed_loop.py)
     "baselines": {"plant", "criteria", "sim", "envs", "package", UTIL},
-    "agents": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "baselines",
-               "package", UTIL},
+    # the agents wings (agents/__init__.py): search <- core <- sb3. The search wing (the
+    # structured law, CMA-ES) needs nothing of the rest; the core (spec, interface, history)
+    # knows the structured law's feature names (the `modulate` action form); the SB3 wing
+    # (training, vec env, privileged critic, run files, the constant grid, the front door
+    # `sb3:PATH` / `agent:NAME`) builds on both
+    AGENTS_SEARCH: BELOW_AGENTS,
+    AGENTS_CORE: BELOW_AGENTS | {AGENTS_SEARCH},
+    AGENTS_SB3: BELOW_AGENTS | {AGENTS_CORE, AGENTS_SEARCH},
     # scale-out (sweeps on Ray, RLlib): the same factories and configs as evaluation
     "sweeps": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "baselines",
-               "agents", "package", UTIL},
+               *AGENTS_WINGS, "package", UTIL},
     "package": {UTIL},  # mr_isolation_env/__init__.py (its public API is imported lazily)
     "cli": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "identification",
-            "baselines", "agents", "sweeps", "package", UTIL, "cli"},
+            "baselines", *AGENTS_WINGS, "sweeps", "package", UTIL, "cli"},
 }
 TOP_LEVEL = {"compiled": UTIL, "borrow": UTIL, "atomic": UTIL, "policy": UTIL, "errors": UTIL, "cli": "cli", "cli_train": "cli",
              "policy_names": "cli"}
@@ -59,6 +71,9 @@ MODULES = _modules()
 
 def wing(module: str) -> str:
     parts = module.split(".")
+    if parts[0] == "agents":  # agents.sb3.*, agents.search.*; the core's modules and __init__
+        sub = ".".join(parts[:2])
+        return sub if sub in AGENTS_WINGS else AGENTS_CORE
     if parts[0] != "mr_isolation_env":
         return parts[0]
     if len(parts) == 1:
@@ -115,6 +130,51 @@ def test_the_layout_is_what_the_docs_describe():
         doc = ast.get_docstring(ast.parse(init.read_text()))
         assert doc and "May import" in doc, f"{w}/__init__.py says what it may import"
     assert "mr_isolation_env.envs.env" in MODULES and "mr_isolation_env.plant.damper" in MODULES
+
+
+#: the modules of each agents wing (docs/architecture.md, "The agents wings")
+AGENTS_LAYOUT = {
+    AGENTS_CORE: ("spec", "interface", "history"),
+    AGENTS_SEARCH: ("structured", "structured_lanes", "cmaes", "__main__"),
+    AGENTS_SB3: ("train", "vec_env", "privileged", "predict", "zoo", "zoo_runs", "safe_files",
+                 "constant", "loading", "shipping"),
+}
+
+
+def test_the_agents_wings_are_what_the_docs_describe():
+    """Each agents wing's ``__init__`` says what it is and what it may import; its modules
+    are where the docs put them, the core holds no module the docs do not name, and
+    docs/architecture.md names each wing."""
+    arch = (ROOT / "docs" / "architecture.md").read_text()
+    for w, mods in AGENTS_LAYOUT.items():
+        init = ROOT.joinpath(*w.split("."), "__init__.py")
+        doc = ast.get_docstring(ast.parse(init.read_text()))
+        assert doc and "May import" in doc, f"{w}/__init__.py says what it may import"
+        for m in mods:
+            assert f"{w}.{m}" in MODULES, f"{w}.{m}"
+            assert wing(f"{w}.{m}") == w
+        assert f"`{w.replace('.', '/')}/`" in arch, f"docs/architecture.md names {w}"
+    # a module added at the top level of agents/ joins the core: it has to be placed on purpose
+    core = [m for m in MODULES if m.split(".")[0] == "agents" and wing(m) == AGENTS_CORE]
+    assert sorted(core) == sorted([AGENTS_CORE] + [f"agents.{m}" for m in AGENTS_LAYOUT[AGENTS_CORE]])
+    # the wings' own direction: search imports neither the core nor sb3; the core not sb3
+    assert AGENTS_SB3 not in ALLOWED[AGENTS_SEARCH] | ALLOWED[AGENTS_CORE]
+    assert AGENTS_CORE not in ALLOWED[AGENTS_SEARCH]
+
+
+def test_the_agents_wings_import_no_torch_at_import_time():
+    """``import agents.search`` (and the core, and the SB3 wing's front door) loads no torch
+    and no Stable-Baselines3: a structured agent needs neither (a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, agents, agents.search, agents.search.cmaes, agents.spec, agents.interface, "
+            "agents.sb3, agents.sb3.loading\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'stable_baselines3'}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
@@ -180,6 +240,26 @@ def test_the_checker_sees_a_planted_violation():
     deps = _resolve("mr_isolation_env.plant.damper", tree.body[0])
     assert "mr_isolation_env.envs.env" in deps
     assert "envs" not in ALLOWED[wing("mr_isolation_env.plant.damper")]
+
+
+@pytest.mark.parametrize("module, source, target", [
+    # a search module reaching the SB3 wing (relative, two levels up) or the core
+    ("agents.search.cmaes", "from ..sb3.loading import policy_factory\n", "agents.sb3.loading"),
+    ("agents.search.structured", "from agents.spec import AgentSpec\n", "agents.spec"),
+    ("agents.search", "from ..sb3 import train\n", "agents.sb3.train"),
+    # the core reaching the SB3 wing, inside a function as the checker reads it
+    ("agents.spec", "def f():\n    from .sb3.privileged import policy_class\n", "agents.sb3.privileged"),
+])
+def test_the_checker_sees_a_planted_violation_between_the_agents_wings(module, source, target):
+    """The agents wings are told apart (agents.sb3.*, agents.search.*, the core's modules)
+    and an import against their direction is flagged, at any depth of the tree."""
+    tree = ast.parse(source)
+    node = next(n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)))
+    deps = _resolve(module, node)
+    assert target in deps
+    src, dst = wing(module), wing(target)
+    assert src != dst and dst not in ALLOWED[src], (module, target)
+    assert src in ALLOWED[dst]  # the other way round is the direction
 
 
 def test_only_the_sweeps_wing_imports_ray():

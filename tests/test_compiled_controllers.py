@@ -1,4 +1,4 @@
-"""The compiled controllers (baselines.kernels, baselines.lanes, agents.structured_lanes)
+"""The compiled controllers (baselines.kernels, baselines.lanes, agents.search.structured_lanes)
 against their NumPy references (issue #28).
 
 * one step of commands (and desired forces) for identical inputs agrees to 1e-12, per
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.structured import FEATURES, StructuredPolicy
+from agents.search.structured import FEATURES, StructuredPolicy
 from baselines import forms
 from baselines.clipped_optimal import ClippedOptimal, clear_design_cache, design_lqg
 from baselines.hierarchical import Hierarchical
@@ -187,7 +187,7 @@ def test_evaluate_runs_the_compiled_twins_and_never_the_references(monkeypatch):
 def test_sb3_vec_env_steps_the_compiled_twins(monkeypatch):
     pytest.importorskip("stable_baselines3")
     from agents.spec import AgentSpec
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     def refuse(self, obs):
         raise AssertionError("the NumPy reference ran in SB3VecEnv")

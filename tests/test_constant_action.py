@@ -1,10 +1,10 @@
-"""The best-constant-action control of issue #18 (agents/constant.py)."""
+"""The best-constant-action control of issue #18 (agents/sb3/constant.py)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from agents.constant import constant_grid, form_name, grid_points
+from agents.sb3.constant import constant_grid, form_name, grid_points
 from mr_isolation_env.criteria.indices import J_NAMES
 from mr_isolation_env.evaluation.harness import evaluate
 from mr_isolation_env.policy_names import policy_factory

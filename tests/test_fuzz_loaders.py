@@ -25,8 +25,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import agents.loading as loading  # noqa: E402
-from agents.loading import agent_factory, load_run  # noqa: E402
+import agents.sb3.loading as loading  # noqa: E402
+from agents.sb3.loading import agent_factory, load_run  # noqa: E402
 
 SEED = 20
 CASES = {"agent.json": 90, "model zip": 70, "normaliser": 50, "files": 15, "agent:NAME": 40}
@@ -192,8 +192,8 @@ def _agent_case(rng: random.Random, shipped: Path, i: int) -> str:
         {"kind": "sb3", "run": "tiny"}, {"kind": "sb3", "run": "../tiny"}, {"kind": "sb3", "run": 5},
         {"kind": "sb3"}, {"kind": "sb3", "run": "/etc"}, {"kind": None}, {"kind": "pickle"},
         {"kind": "structured", "policy": "os:system", "params": {}},
-        {"kind": "structured", "policy": "agents.structured:StructuredPolicy", "params": {"weights": {"bias": 1.0}}},
-        {"kind": "structured", "policy": "agents.structured:StructuredPolicy",
+        {"kind": "structured", "policy": "agents.search.structured:StructuredPolicy", "params": {"weights": {"bias": 1.0}}},
+        {"kind": "structured", "policy": "agents.search.structured:StructuredPolicy",
          "params": rng.choice([None, [], {"weights": {"nope": 1}}, {"weights": {"bias": "a"}}, {"colour": 1}])},
         {"kind": "structured", "policy": "agents.nothere:X", "params": {}},
         {"kind": "structured", "policy": 3, "params": {}}, [], "text"])

@@ -80,7 +80,7 @@ def test_a_restarted_lane_starts_its_history_afresh_and_terminal_does_not_advanc
 
 def test_training_and_deployment_see_the_same_history():
     pytest.importorskip("stable_baselines3")
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     spec = AgentSpec(suites=("out-of-sample-val",), records=(SHORT,), history_lags=(1, 24),
                      history_stats=("peak", "rms"), previous_action=True, action_repeat=3)

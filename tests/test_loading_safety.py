@@ -20,10 +20,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.loading import (ALLOW_PICKLE_ENV, convert_pickled_run, load_run,  # noqa: E402
+from agents.sb3.loading import (ALLOW_PICKLE_ENV, convert_pickled_run, load_run,  # noqa: E402
                             sb3_factory, shipped_dir)
-from agents.safe_files import load_normalizer, normalizer_state  # noqa: E402
-from agents.zoo import kwargs_expression  # noqa: E402
+from agents.sb3.safe_files import load_normalizer, normalizer_state  # noqa: E402
+from agents.sb3.zoo import kwargs_expression  # noqa: E402
 from mr_isolation_env.envs.env import MRBaseIsolationEnv  # noqa: E402
 
 SHIPPED = "ppo-s0"

@@ -199,7 +199,7 @@ def test_end_of_record_single_and_vector_env_agree(mode):
 @pytest.mark.parametrize("mode", ["truncate", "terminate"])
 def test_end_of_record_in_sb3_vec_env(mode):
     pytest.importorskip("stable_baselines3")
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     cfg = {"records": ["Erzinkan"], "orientations": ("FP-x/FN-y",), "end_of_record": mode}
     venv = SB3VecEnv(2, cfg, seed=0)

@@ -1,4 +1,4 @@
-"""The privileged (asymmetric) critic (issue 27, agents/privileged.py): the actor reads the
+"""The privileged (asymmetric) critic (issue 27, agents/sb3/privileged.py): the actor reads the
 deployable observation alone, the critics read the privileged part too, and a trained
 agent trains, saves and evaluates through ``sb3:`` without unpickling anything."""
 
@@ -14,13 +14,13 @@ import pytest
 pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
-from agents.loading import policy_factory  # noqa: E402
-from agents.privileged import (CRITIC_FIELDS, POLICIES, actor_size, critic_size,  # noqa: E402
+from agents.sb3.loading import policy_factory  # noqa: E402
+from agents.sb3.privileged import (CRITIC_FIELDS, POLICIES, actor_size, critic_size,  # noqa: E402
                                observation_space)
 from agents.spec import AgentSpec  # noqa: E402
-from agents.train import train  # noqa: E402
+from agents.sb3.train import train  # noqa: E402
 from tests.test_loading_safety import _evil_zip  # noqa: E402
-from agents.vec_env import SB3VecEnv  # noqa: E402
+from agents.sb3.vec_env import SB3VecEnv  # noqa: E402
 from mr_isolation_env.criteria.indices import J_NAMES  # noqa: E402
 from mr_isolation_env.evaluation.harness import evaluate  # noqa: E402
 

@@ -361,7 +361,7 @@ def test_cli_prints_one_stroke_line(capsys):
 
 def test_sb3_vec_env_passes_the_termination_on():
     pytest.importorskip("stable_baselines3")
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     venv = SB3VecEnv(2, {"records": ["Sylmar"], "stroke_limit": 0.05, "intensity": 3.0}, seed=0)
     venv.reset()

@@ -88,7 +88,7 @@ def test_max_reward_form_returns_the_discounted_max(gamma):
 def test_sb3_vec_env_applies_the_forms_per_control_step():
     pytest.importorskip("stable_baselines3")
     from agents.spec import AgentSpec
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     spec = AgentSpec(suites=("out-of-sample-val",), records=(SHORT,), reward_weights=WEIGHTS,
                      reward_energy=0.5, normalize=False)

@@ -113,8 +113,8 @@ def test_cli_evaluate_randomise(tmp_path):
 
 
 def test_search_cases_run_on_a_plant_draw():
-    from agents.search import CaseSet
-    from agents.structured import FEATURES
+    from agents.search.cmaes import CaseSet
+    from agents.search.structured import FEATURES
     from mr_isolation_env.plant.uncertainty import fixed_draw
 
     cs = CaseSet("benchmark", ["Kobe"], ("FP-x/FN-y",), max_duration_s=8.0)

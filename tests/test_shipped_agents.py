@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.loading import shipped_dir, shipped_names  # noqa: E402
+from agents.sb3.loading import shipped_dir, shipped_names  # noqa: E402
 from mr_isolation_env.criteria.indices import J_NAMES  # noqa: E402
 from mr_isolation_env.evaluation.harness import evaluate  # noqa: E402
 from mr_isolation_env.policy_names import policy_factory  # noqa: E402

@@ -1,4 +1,4 @@
-"""The structured controller (agents.structured), its CMA-ES search (agents.search) and the
+"""The structured controller (agents.search.structured), its CMA-ES search (agents.search.cmaes) and the
 shipped result (agents/shipped/cmaes.json)."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.search import CaseSet, classical_targets, load_result, objective, search
-from agents.structured import FEATURES, StructuredPolicy, default_params, validate_params
+from agents.search.cmaes import CaseSet, classical_targets, load_result, objective, search
+from agents.search.structured import FEATURES, StructuredPolicy, default_params, validate_params
 from baselines.clipped_optimal import ClippedOptimal, design_lqg
 from mr_isolation_env.criteria.indices import J_NAMES
 from mr_isolation_env.evaluation.harness import evaluate, make_env
@@ -123,7 +123,7 @@ def test_tiny_search_writes_valid_json(tmp_path):
     assert ticks == [(1, 2), (2, 2)]  # one call per generation (the CLI's progress bar)
     data = load_result(out)
     assert data == json.loads(json.dumps(r))
-    assert data["policy"] == "agents.structured:StructuredPolicy"
+    assert data["policy"] == "agents.search.structured:StructuredPolicy"
     assert data["env_config"]["observation"] == ["base_disp", "base_vel", "force"]
     prov = data["provenance"]
     assert prov["seed"] == 3 and prov["generations"] == 2
@@ -186,9 +186,42 @@ def test_shipped_agent_reproduces_its_benchmark_numbers(name):
         assert data["seeds"]["seeds"] == [0, 1, 2]
 
 
+def test_a_structured_agent_loads_by_the_module_name_it_was_shipped_with(env, tmp_path, monkeypatch):
+    """Shipped JSONs (and users' result files) name ``agents.structured:StructuredPolicy``,
+    the law's module before ``agents/`` was split into wings; the alias table of the loader
+    resolves it to the class the new name gives, with its parameter check; a name that was
+    never a module still fails with the JSON's key."""
+    from agents.sb3 import loading
+
+    shipped = [json.loads(p.read_text()) for p in sorted(loading.shipped_dir().rglob("*.json"))]
+    structured = [d for d in shipped if d.get("kind") == "structured"]
+    assert len(structured) >= 3 and {d["policy"] for d in structured} == {"agents.structured:StructuredPolicy"}
+    assert loading.POLICY_MODULE_ALIASES == {"agents.structured": "agents.search.structured"}
+    monkeypatch.setattr(loading, "shipped_dir", lambda: tmp_path)
+    params = {"weights": {"hier": 1.0, "sky": 0.5}}
+    seq = _obs_sequence(env)
+    acts = {}
+    for name, policy in (("old", "agents.structured:StructuredPolicy"),
+                         ("new", "agents.search.structured:StructuredPolicy")):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"kind": "structured", "policy": policy,
+                                                           "params": params}))
+        policy_obj = loading.agent_factory(name)(env)
+        assert type(policy_obj) is StructuredPolicy
+        acts[name] = _run(policy_obj, seq)
+    np.testing.assert_array_equal(acts["old"], acts["new"])
+    (tmp_path / "bad.json").write_text(json.dumps({"kind": "structured", "params": {"weights": {"nope": 1.0}},
+                                                   "policy": "agents.structured:StructuredPolicy"}))
+    with pytest.raises(ValueError, match="key 'params'.*nope"):
+        loading.agent_factory("bad")
+    (tmp_path / "gone.json").write_text(json.dumps({"kind": "structured", "params": params,
+                                                    "policy": "agents.cmaes:StructuredPolicy"}))
+    with pytest.raises(ValueError, match="key 'policy'"):
+        loading.agent_factory("gone")
+
+
 def test_seeds_run_apart_combine_like_one_run(tmp_path):
     """``--combine``: the best seed by validation, every seed's numbers beside it."""
-    from agents.search import combine_seeds, main
+    from agents.search.cmaes import combine_seeds, main
 
     base = load_result(SHIPPED)
     runs = []

@@ -16,9 +16,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.loading import AgentPolicy, load_run, sb3_factory  # noqa: E402
+from agents.sb3.loading import AgentPolicy, load_run, sb3_factory  # noqa: E402
 from agents.spec import AgentSpec  # noqa: E402
-from agents.train import train  # noqa: E402
+from agents.sb3.train import train  # noqa: E402
 from mr_isolation_env.criteria.indices import J_NAMES  # noqa: E402
 from mr_isolation_env.envs.env import MRBaseIsolationEnv  # noqa: E402
 from mr_isolation_env.evaluation.harness import evaluate  # noqa: E402
@@ -195,7 +195,7 @@ def test_train_cli_issue_27_options_reach_the_spec_and_the_run_evaluates(tmp_pat
     deployed policy observes measurements only and evaluates."""
     from typer.testing import CliRunner
 
-    from agents.loading import policy_factory
+    from agents.sb3.loading import policy_factory
     from agents.spec import CRITIC_FIELDS
     from mr_isolation_env.cli import app
 
@@ -382,14 +382,14 @@ def test_best_validation_score_prints_with_four_decimals(tmp_path, monkeypatch):
     """The final line gives the score as 1.0929, not 1.0929081677617039 (issue 29, item 7)."""
     from typer.testing import CliRunner
 
-    import agents.train
-    from agents.train import TrainResult
+    import agents.sb3.train
+    from agents.sb3.train import TrainResult
     from mr_isolation_env.cli import app
 
     def fake(spec, timesteps, *, out, **kw):
         return TrainResult(Path(out), 4096, 12.3, 1234.5, 0.5, 1.0929081677617039)
 
-    monkeypatch.setattr(agents.train, "train", fake)
+    monkeypatch.setattr(agents.sb3.train, "train", fake)
     res = CliRunner().invoke(app, ["train", "--timesteps", "2000", "--no-progress", "--out", str(tmp_path / "r"),
                                    "--suites", "out-of-sample-val", "--val-suite", "out-of-sample-val"])
     assert res.exit_code == 0, res.output

@@ -97,7 +97,7 @@ def test_sb3_adapter_checks_and_short_ppo(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
 
-    from agents.vec_env import SB3VecEnv
+    from agents.sb3.vec_env import SB3VecEnv
 
     venv = SB3VecEnv(4, {"records": ["Erzinkan"]}, seed=0)
     assert venv.action_space.low.min() == -1.0

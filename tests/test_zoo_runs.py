@@ -1,4 +1,4 @@
-"""RL Baselines3 Zoo run folders through ``sb3:`` (agents/zoo_runs.py, issue 18).
+"""RL Baselines3 Zoo run folders through ``sb3:`` (agents/sb3/zoo_runs.py, issue 18).
 
 Two tiny zoo runs are trained here by ``python -m rl_zoo3.train --gym-packages
 mr_isolation_env`` on ``out-of-sample-train`` (episodes cut at 200 steps = 1 s):
@@ -26,8 +26,8 @@ import pytest
 pytest.importorskip("rl_zoo3")
 yaml = pytest.importorskip("yaml")
 
-from agents import zoo_runs  # noqa: E402
-from agents.loading import convert_pickled_run, factory, sb3_factory  # noqa: E402
+from agents.sb3 import zoo_runs  # noqa: E402
+from agents.sb3.loading import convert_pickled_run, factory, sb3_factory  # noqa: E402
 from mr_isolation_env import ENV_ID  # noqa: E402
 
 SHORT = "Gazli, USSR / Karakyr"  # 16.3 s, out-of-sample-val
@@ -167,7 +167,7 @@ def test_pickle_refused_then_opt_in_or_convert(trained, tmp_path, monkeypatch):
 
     from .test_cli import flat, runner
 
-    from agents import loading
+    from agents.sb3 import loading
 
     assert zoo_runs.ALLOW_PICKLE_ENV == loading.ALLOW_PICKLE_ENV == "MR_ISOLATION_ALLOW_PICKLE"
     run = _copy(trained["ppo"], tmp_path)

@@ -3,7 +3,7 @@
 Built on the env's objective reward r_t = −(W(t) − W(t−1)) (:mod:`.objective`, the default,
 unchanged) and its per-step terms q_j(t) (``info["terms"]``, :mod:`.running`), over lanes;
 nothing here changes the env or its J. Applied in training by
-:class:`agents.vec_env.SB3VecEnv` (``AgentSpec.reward_energy``, ``reward_max_discount``);
+:class:`agents.sb3.vec_env.SB3VecEnv` (``AgentSpec.reward_energy``, ``reward_max_discount``);
 any loop over the env can apply :class:`RewardForms` to the env's reward and terms.
 
 **Dissipated energy** (``energy`` = λ_E ≥ 0): a dense bonus for the energy the MR dampers
@@ -38,7 +38,7 @@ env's peak increments back out). The discounted sum telescopes, γ^t (M_j(t) −
 the discounted max (a return equal to the max, the max-reward objective); with γ = 1 it is
 J_j itself, and the episode's undiscounted return is exactly −Σ_j w_j J_j again (the form
 equals the objective reward then, to rounding). y (:attr:`RewardForms.y`) is the augmented
-state: a critic sees it (``agents.privileged``). The γ here is per control step (0.005 s);
+state: a critic sees it (``agents.sb3.privileged``). The γ here is per control step (0.005 s);
 t counts the steps from the episode's first (t = 1). The stroke-limit charge of a terminated
 episode stays as the env gives it.
 """

@@ -1,5 +1,5 @@
 # Random search over CMA-ES settings of the structured controller's direct policy search
-# (agents.search.search), 8 trials; result JSONs in runs/sweep-cmaes/trial-NNN.json.
+# (agents.search.cmaes.search), 8 trials; result JSONs in runs/sweep-cmaes/trial-NNN.json.
 #   mr-isolation sweep sweeps/examples/search_random.yml --ray --out runs/sweep-cmaes.csv
 kind: search
 search: random

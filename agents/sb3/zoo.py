@@ -6,7 +6,7 @@ VecNormalize arguments), ``policy_kwargs`` (an expression string such as
 ``"dict(net_arch=[64, 64])"``, read by :func:`kwargs_expression`: literals, ``dict(...)``
 and ``nn.<Module>`` / ``th.optim.<Optimizer>`` names only, never ``eval``),
 ``noise_type``/``noise_std`` (action noise of off-policy algorithms), and the algorithm's
-own arguments. ``privileged_critic: true`` (ours) trains with the privileged critic of :mod:`agents.privileged`
+own arguments. ``privileged_critic: true`` (ours) trains with the privileged critic of :mod:`agents.sb3.privileged`
 (as ``AgentSpec.privileged_critic``). ``env_wrapper``/``env_kwargs``/``frame_stack`` are RL Zoo's (``rl_zoo3
 train`` applies them to single ``gym.make`` envs); ``mr-isolation train`` takes the env
 side from its :class:`~agents.spec.AgentSpec` instead.

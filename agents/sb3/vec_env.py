@@ -20,13 +20,13 @@ voltage/residual/scaled, 2 or 8 for blend, 2/8/16 for gains, one per modulated w
 ``action_smoothing`` filters each agent action once (before its repeats);
 ``action_rate_penalty`` c subtracts c·mean((a_t − a_t−1)²) of the raw (clipped) agent
 actions from each agent step's reward, not on an episode's first step (:mod:`agents.spec`).
-The base policies are resolved with :func:`agents.loading.policy_factory` and stepped
+The base policies are resolved with :func:`agents.sb3.loading.policy_factory` and stepped
 through their compiled twins where they have one (:class:`baselines.forms.FormAdapter`,
 ``lane_kernel()``: hierarchical, clipped-optimal, the structured law — one numba call per
 policy and step for all lanes; issue #28), the LQG features too.
 
 Issue 27: with ``privileged_critic`` the observation is [actor | critic]
-(:class:`agents.privileged.PrivilegedInterface`; :func:`agents.train.train` splits it into a
+(:class:`agents.sb3.privileged.PrivilegedInterface`; :func:`agents.sb3.train.train` splits it into a
 Dict); ``reward_energy`` / ``reward_max_discount`` apply
 :class:`mr_isolation_env.criteria.reward_forms.RewardForms` to each control step's reward.
 """
@@ -47,10 +47,10 @@ from mr_isolation_env.plant.observation import OBS_BOUND
 
 from mr_isolation_env.criteria.reward_forms import RewardForms, terms_array
 
-from .interface import AgentInterface
+from ..interface import AgentInterface
+from ..spec import AgentSpec
 from .loading import policy_factory
 from .privileged import PrivilegedInterface
-from .spec import AgentSpec
 
 
 class SB3VecEnv(VecEnv):
@@ -78,7 +78,7 @@ class SB3VecEnv(VecEnv):
         if sp.reward_energy or sp.reward_max_discount is not None:
             self.reward_forms = RewardForms(num_envs, self.venv.objective_weights, sp.reward_energy,
                                             sp.reward_max_discount)
-        if sp.privileged_critic:  # observations [actor | critic] (agents.privileged)
+        if sp.privileged_critic:  # observations [actor | critic] (agents.sb3.privileged)
             self.interface = PrivilegedInterface(self.interface, self.venv.observation_layout,
                                                  self.reward_forms)
         n_act = self.interface.action_size

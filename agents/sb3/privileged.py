@@ -14,7 +14,7 @@ How it is wired (``AgentSpec.privileged_critic``):
 
 * the training env observes the critic fields too (``AgentSpec.env_config(training=True)``);
   :class:`PrivilegedInterface` appends them to the agent's observation in
-  :class:`agents.vec_env.SB3VecEnv`, so the flat vector [actor | critic] is what
+  :class:`agents.sb3.vec_env.SB3VecEnv`, so the flat vector [actor | critic] is what
   ``VecNormalize`` normalises and what its saved statistics describe;
 * :class:`DictObservation` (a ``VecEnvWrapper``, outermost) splits it into
   ``{"actor": …, "critic": …}`` by the spans of the two parts;
@@ -23,7 +23,7 @@ How it is wired (``AgentSpec.privileged_critic``):
   ``"actor"`` and ``"critic"``; ``share_features_extractor`` is always False. The actor's
   output is therefore a function of ``"actor"`` alone (``tests/test_privileged_critic.py``
   checks it bit for bit);
-* loading (:mod:`agents.loading`) rebuilds the policy class and the Dict space from the spec
+* loading (:mod:`agents.sb3.loading`) rebuilds the policy class and the Dict space from the spec
   (never unpickled) and feeds the deployed actor ``{"actor": obs, "critic": 0}``.
 """
 
@@ -44,8 +44,8 @@ from torch import nn
 
 from mr_isolation_env.plant.observation import OBS_BOUND, ObservationLayout
 
-from .history import history_size
-from .spec import CRITIC_FIELDS, AgentSpec
+from ..history import history_size
+from ..spec import CRITIC_FIELDS, AgentSpec
 #: the Dict keys each network reads
 ACTOR_KEYS = ("actor",)
 CRITIC_KEYS = ("actor", "critic")

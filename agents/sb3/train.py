@@ -4,10 +4,10 @@
 
 * ``agent.json`` — the spec (env, observation, action form), algorithm, hyper-parameters
   (the RL Zoo YAML section used), seed, steps, wall time, throughput, the validation
-  learning curve and the best validation score: everything :mod:`agents.loading` needs;
+  learning curve and the best validation score: everything :mod:`agents.sb3.loading` needs;
 * ``best_model.zip`` (+ ``best_vecnormalize.npz``) — the model with the best validation
   score, ``model.zip`` (+ ``vecnormalize.npz``) — the last one (the normaliser's
-  statistics as plain arrays, :mod:`agents.safe_files`: loading never unpickles);
+  statistics as plain arrays, :mod:`agents.sb3.safe_files`: loading never unpickles);
 * ``checkpoints/`` and ``tb/`` (TensorBoard logs, the validation J1–J9 under ``val/``).
 
 ``agent.json`` is written when the run starts (``"status": "running"``) and updated at
@@ -53,8 +53,8 @@ import numpy as np
 from mr_isolation_env.atomic import write_atomic_with, write_text_atomic
 from mr_isolation_env.criteria.indices import J_NAMES
 
+from ..spec import AgentSpec
 from .safe_files import normalizer_from_state, normalizer_path, normalizer_state, save_normalizer
-from .spec import AgentSpec
 from .zoo import algorithm_class, kwargs_expression, load_hyperparams, split_hyperparams
 
 #: default steps between checkpoints of the last model: 4 s (voltage action, docs/training.md's
@@ -118,7 +118,7 @@ def _save_zip(model, tmp: str) -> None:
 
 
 def save_model(model, path: Path, norm_state: dict | None) -> None:
-    """``path`` (a model zip) and its normaliser (:func:`agents.safe_files.normalizer_path`),
+    """``path`` (a model zip) and its normaliser (:func:`agents.sb3.safe_files.normalizer_path`),
     both atomically; the normaliser first, so a model file never lacks its statistics."""
     if norm_state is not None:
         save_normalizer(norm_state, normalizer_path(path))
@@ -281,7 +281,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     hp = dict(hyperparams) if isinstance(hyperparams, dict) else \
         load_hyperparams(hyperparams if hyperparams is not None else spec.algorithm)
     run, kwargs = split_hyperparams(hp, n_actions=spec.action_size)
-    if run.get("privileged_critic") and not spec.privileged_critic:  # the YAML key (agents.zoo)
+    if run.get("privileged_critic") and not spec.privileged_critic:  # the YAML key (agents.sb3.zoo)
         spec = dataclasses.replace(spec, privileged_critic=True)
     total = int(timesteps if timesteps is not None else float(run.get("n_timesteps", 1e6)))
     if total < 1:

@@ -33,10 +33,10 @@ Files are read without running code from them (docs/trust.md): the YAML with a
 ``SafeLoader`` that also builds ``!!python/object/apply:collections.OrderedDict`` and
 ``!!python/tuple`` (plain data that rl_zoo3's ``yaml.dump`` writes); any other tag is a
 ``ValueError`` naming the file and the tag; ``policy_kwargs`` / ``normalize`` strings by
-:func:`agents.zoo.kwargs_expression`; the model zip by :func:`agents.safe_files.load_model`.
+:func:`agents.sb3.zoo.kwargs_expression`; the model zip by :func:`agents.sb3.safe_files.load_model`.
 ``vecnormalize.pkl`` is a pickle: refused unless ``allow_pickle`` (or
 ``MR_ISOLATION_ALLOW_PICKLE=1``); :func:`convert_zoo_run` (also behind
-:func:`agents.loading.convert_pickled_run`) writes ``vecnormalize.npz`` beside it once.
+:func:`agents.sb3.loading.convert_pickled_run`) writes ``vecnormalize.npz`` beside it once.
 As in ``rl_zoo3.enjoy --load-best``, ``best_model.zip`` is evaluated with the run's one
 ``vecnormalize`` (the statistics at the end of training: the zoo keeps no other).
 """
@@ -58,7 +58,7 @@ from .safe_files import (ALLOW_PICKLE_ENV, load_model, load_normalizer, load_pic
                          normalizer_state, pickle_allowed, save_normalizer)
 from .zoo import ALGORITHM_CLASSES, algorithm_class, kwargs_expression
 
-#: rl_zoo3's algorithm names -> the spec's (agents.zoo.ALGORITHM_CLASSES)
+#: rl_zoo3's algorithm names -> the spec's (agents.sb3.zoo.ALGORITHM_CLASSES)
 ZOO_ALGOS = {zoo: spec for spec, (zoo, _) in ALGORITHM_CLASSES.items()}
 LAST_MODEL = f"{ENV_ID}.zip"
 #: action wrappers whose map is rebuilt (kwargs each takes), and wrappers that change nothing
@@ -67,7 +67,7 @@ ACTION_WRAPPERS = {"gymnasium.wrappers.RescaleAction": ("min_action", "max_actio
                    "gymnasium.wrappers.ClipAction": ()}
 NEUTRAL_WRAPPERS = ("gymnasium.wrappers.TimeLimit", "gymnasium.wrappers.RecordEpisodeStatistics",
                     "mr_isolation_env.envs.wrappers.EpisodeCriteriaOnTruncation")
-#: the opt-in to unpickle a normaliser: the same variable as :mod:`agents.loading`'s
+#: the opt-in to unpickle a normaliser: the same variable as :mod:`agents.sb3.loading`'s
 _CHECKPOINT = re.compile(r"rl_model_(\d+)_steps")
 _RUN_NAME = re.compile(r".+-v\d+_\d+")
 
@@ -351,7 +351,7 @@ def load_zoo_run(path: str | Path, allow_pickle: bool | None = None) -> tuple[An
             raise ValueError(f"{run.normalizer}: RL Zoo saves the observation statistics pickled; "
                              "unpickling can run code from the file, so it is refused. If you trust "
                              f"the run, set {ALLOW_PICKLE_ENV}=1 (or allow_pickle=True), or convert it "
-                             "once: python -c \"from agents.loading import convert_pickled_run; "
+                             "once: python -c \"from agents.sb3.loading import convert_pickled_run; "
                              f"convert_pickled_run('{run.folder}')\" (writes vecnormalize.npz beside it)")
         normalizer = _load_pickled(run.normalizer)
     from mr_isolation_env.plant.observation import ObservationLayout

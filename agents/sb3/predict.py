@@ -1,5 +1,5 @@
 """Deterministic actions of a loaded SB3 model, on a fixed number of torch threads — shared
-by :class:`agents.loading.AgentPolicy` and :class:`agents.zoo_runs.ZooPolicy`."""
+by :class:`agents.sb3.loading.AgentPolicy` and :class:`agents.sb3.zoo_runs.ZooPolicy`."""
 
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
 """Direct policy search: CMA-ES on the episode J of the structured controller
-(:mod:`agents.structured`), trained out of sample, selected on validation, tested on the
+(:mod:`agents.search.structured`), trained out of sample, selected on validation, tested on the
 benchmark.
 
-* **Search space** — the feature weights θ of law (S1) in :mod:`agents.structured`
-  (``features``: a subset of :data:`agents.structured.FEATURES`, the others fixed at
+* **Search space** — the feature weights θ of law (S1) in :mod:`agents.search.structured`
+  (``features``: a subset of :data:`agents.search.structured.FEATURES`, the others fixed at
   ``x0``); start ``x0`` = the hierarchical controller (θ_hier = 1, others 0) unless given.
 * **Objective** (lower is better), on a set of (record, orientation) cases:
 
@@ -65,7 +65,7 @@ CLASSICAL = ("hierarchical", "clipped-optimal")
 #: the indices the objectives score
 SCORED = ("J3", "J4", "J5")
 ORIENTATIONS2 = ("FP-x/FN-y", "FP-y/FN-x")
-POLICY_PATH = "agents.structured:StructuredPolicy"
+POLICY_PATH = "agents.search.structured:StructuredPolicy"
 #: training records are cut at 60 s (the two longer ones, Imperial Valley / Delta 100 s and
 #: Denali 90 s, keep every uncontrolled peak: measured, docs/agents.md); saves ~40 % of a
 #: generation that draws them. Validation and test use whole records.
@@ -308,7 +308,7 @@ def search(*, seed: int = 0, generations: int = 40, popsize: int = 10, batch_rec
                        "validation_references": {k: round(v, 5) for k, v in val_targets.items()},
                        "lambda": MEAN_WEIGHT}),
         "provenance": {
-            "command": command or "agents.search.search(...)",
+            "command": command or "agents.search.cmaes.search(...)",
             "seed": int(seed), "evaluations": int(evaluations),
             "val_evaluations": int(val_evaluations), "generations": int(gen),
             "selected_generation": int(best["generation"]), "popsize": int(popsize),

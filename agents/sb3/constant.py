@@ -12,8 +12,8 @@ device) the same value for every group (the diagonal), said in the result. Every
 point runs as lanes of one compiled batch (grid-major: lanes [g·n, (g+1)·n) hold point
 g), ``chunk`` points per batch; the inner policies run once per step for all lanes.
 
-    python -m agents.constant "blend:hierarchical+agent:cmaes" --values 0 0.25 0.5 0.75 1
-    python -m agents.constant "gains:hierarchical" --values 0.5 1 1.5 --weights J3=1 J4=1 J5=1
+    python -m agents.sb3.constant "blend:hierarchical+agent:cmaes" --values 0 0.25 0.5 0.75 1
+    python -m agents.sb3.constant "gains:hierarchical" --values 0.5 1 1.5 --weights J3=1 J4=1 J5=1
 
 The benchmark suite is refused: a control chosen on the test records would not be one.
 """
@@ -34,7 +34,7 @@ from mr_isolation_env.atomic import write_text_atomic
 from mr_isolation_env.criteria.indices import J_NAMES, criteria
 from mr_isolation_env.sim.batch_runner import run_peaks_batch
 
-from .search import CaseSet
+from ..search.cmaes import CaseSet
 
 #: the value a form name gets when given without one (its neutral, physical units)
 NEUTRAL_VALUE = {"blend": "0", "gains": "1", "residual": "0", "scaled": "1"}
@@ -114,7 +114,7 @@ def constant_grid(pattern: str, values: Sequence[float], *, suite: str = "out-of
     """Score every constant value of the form ``pattern`` on ``suite`` (module docstring).
 
     ``weights``: the score's J weights (default: the env's reward weights); ``cases``: an
-    already built :class:`~agents.search.CaseSet` (reused across calls). Returns a dict
+    already built :class:`~agents.search.cmaes.CaseSet` (reused across calls). Returns a dict
     with every grid point (values, mean J1–J9, score) and ``best``.
     """
     from mr_isolation_env.envs.env import DEFAULT_REWARD_WEIGHTS
@@ -157,7 +157,7 @@ def constant_grid(pattern: str, values: Sequence[float], *, suite: str = "out-of
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.constant", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m agents.sb3.constant", description=__doc__.split("\n")[0])
     ap.add_argument("form", help="a form name, e.g. 'blend:hierarchical+agent:cmaes'")
     ap.add_argument("--values", type=float, nargs="+", required=True, help="grid values (physical)")
     ap.add_argument("--suite", default="out-of-sample-val")

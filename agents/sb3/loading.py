@@ -1,6 +1,6 @@
 """Learned agents behind the common policy interface: ``sb3:PATH`` and ``agent:NAME``.
 
-A trained run folder (written by :func:`agents.train.train`) holds ``agent.json`` (the
+A trained run folder (written by :func:`agents.sb3.train.train`) holds ``agent.json`` (the
 :class:`~agents.spec.AgentSpec`, algorithm, hyper-parameters, provenance), the model
 (``best_model.zip`` — the best on the validation records — and ``model.zip``, the last)
 and, when trained with normalisation, ``vecnormalize.npz`` / ``best_vecnormalize.npz``.
@@ -11,11 +11,11 @@ normalisation, so it evaluates exactly as trained. Anything that does not fit (a
 whose observation size differs from its spec, an env without the agent's fields, sensors
 unlike training) is a clear ``ValueError``.
 
-A privileged-critic run (``privileged_critic``, :mod:`agents.privileged`) loads its policy
+A privileged-critic run (``privileged_critic``, :mod:`agents.sb3.privileged`) loads its policy
 class and Dict observation space from the spec; the deployed actor is fed
 ``{"actor": observation, "critic": 0}`` and needs measurements only.
 
-Loading never unpickles (:mod:`agents.safe_files`, docs/trust.md). Runs saved before
+Loading never unpickles (:mod:`agents.sb3.safe_files`, docs/trust.md). Runs saved before
 that (a ``vecnormalize.pkl``) load only with ``allow_pickle=True`` (or the environment
 variable ``MR_ISOLATION_ALLOW_PICKLE=1`` for the CLI), with a warning;
 :func:`convert_pickled_run` writes their ``.npz`` once. Every defect of a run folder
@@ -24,7 +24,9 @@ variable ``MR_ISOLATION_ALLOW_PICKLE=1`` for the CLI), with a warning;
 
 ``agent:NAME`` resolves an agent shipped in the package (``agents/shipped/NAME.json``):
 either a learned SB3 run (``"kind": "sb3"``, with its files beside the JSON) or a
-structured controller found by direct policy search (``"kind": "structured"``).
+structured controller found by direct policy search (``"kind": "structured"``), whose
+``"policy": "MODULE:CLASS"`` may name a module by its name before the agents wings
+(``agents.structured``; :data:`POLICY_MODULE_ALIASES`).
 """
 
 from __future__ import annotations
@@ -38,14 +40,18 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .interface import AgentInterface
+from ..interface import AgentInterface
+from ..spec import AgentSpec
 from .predict import Predictor
 from .safe_files import (ALLOW_PICKLE_ENV, load_model, load_normalizer, load_pickled_normalizer,
                          normalizer_path, normalizer_state, pickle_allowed, save_normalizer)
-from .spec import AgentSpec
 from .zoo import algorithm_class
 
 META = "agent.json"
+#: ``"policy": "MODULE:CLASS"`` of a structured agent JSON: a module's old dotted name (before
+#: ``agents/`` was split into wings, issue 27) -> where the class lives now. The shipped
+#: JSONs and the result files users already have name the old module; they load unchanged.
+POLICY_MODULE_ALIASES: dict[str, str] = {"agents.structured": "agents.search.structured"}
 #: the environment variable that lets the CLI load old pickled runs ("1")
 #: a shipped agent's name: NAME or FOLDER/NAME
 _NAME = re.compile(r"[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)?")
@@ -54,7 +60,7 @@ _NAME = re.compile(r"[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)?")
 def run_files(path: str | Path) -> tuple[Path, Path, Path | None]:
     """(agent.json, model zip, normaliser file or None) of ``path`` — a run folder (its
     best model, else its last) or one model zip inside it (or in its ``checkpoints/``).
-    The normaliser is the ``.npz`` (:func:`agents.safe_files.normalizer_path`), else an
+    The normaliser is the ``.npz`` (:func:`agents.sb3.safe_files.normalizer_path`), else an
     old run's ``.pkl``."""
     if "\x00" in str(path):
         raise ValueError(f"no trained agent at {str(path)!r}: the path holds a NUL character")
@@ -108,7 +114,7 @@ class AgentPolicy:
         self.torch_threads = torch_threads
         self.interface = AgentInterface(spec, e.model, e.observation_layout, env=e, resolve=policy_factory)
         space = model.observation_space
-        #: a privileged critic's part, fed as zeros: the actor never reads it (agents.privileged)
+        #: a privileged critic's part, fed as zeros: the actor never reads it (agents.sb3.privileged)
         self._critic_size = int(space["critic"].shape[0]) if spec.privileged_critic else 0
         want = tuple(space["actor"].shape) if spec.privileged_critic else tuple(space.shape)
         if want != (self.interface.size,):
@@ -211,7 +217,7 @@ def load_run(path: str | Path, allow_pickle: bool | None = None) -> tuple[Any, A
             raise ValueError(f"{norm_path}: a pickled normaliser (a run saved before pickle-free loading); "
                              "unpickling can run code from the file, so it is refused. If you trust the "
                              f"run, set {ALLOW_PICKLE_ENV}=1 (or allow_pickle=True), or convert it once: "
-                             f"python -c \"from agents.loading import convert_pickled_run; "
+                             f"python -c \"from agents.sb3.loading import convert_pickled_run; "
                              f"convert_pickled_run('{meta_path.parent}')\"")
         normalizer = load_pickled_normalizer(norm_path)
         normalizer.training = False
@@ -236,7 +242,7 @@ def convert_pickled_run(folder: str | Path) -> list[Path]:
     """Write the ``.npz`` of every pickled normaliser of a run you trust (its
     ``*vecnormalize*.pkl``, checkpoints included); returns the files written. The pickles
     stay (delete them once the run loads without ``allow_pickle``). An RL Zoo run folder:
-    :func:`agents.zoo_runs.convert_zoo_run`."""
+    :func:`agents.sb3.zoo_runs.convert_zoo_run`."""
     from . import zoo_runs
 
     if zoo_runs.is_zoo_path(folder):
@@ -257,7 +263,7 @@ def convert_pickled_run(folder: str | Path) -> list[Path]:
 def sb3_factory(path: str | Path, name: str | None = None) -> Callable[[Any], AgentPolicy]:
     """The factory behind ``sb3:PATH``: ``factory(env) -> AgentPolicy``, with
     ``factory.env_config`` (what the agent needs of the evaluation env). An RL Zoo run
-    folder (or a zip in it) loads through :func:`agents.zoo_runs.zoo_factory`."""
+    folder (or a zip in it) loads through :func:`agents.sb3.zoo_runs.zoo_factory`."""
     from . import zoo_runs
 
     if zoo_runs.is_zoo_path(path):
@@ -316,7 +322,7 @@ def agent_factory(name: str) -> Callable[[Any], Any]:
         if not isinstance(params, dict):
             raise ValueError(f"{path}: key 'params' must be an object, got {type(params).__name__}")
         try:
-            mod = importlib.import_module(module)
+            mod = importlib.import_module(POLICY_MODULE_ALIASES.get(module, module))
             cls = getattr(mod, cls_name)
         except (ImportError, AttributeError) as exc:
             raise ValueError(f"{path}: key 'policy' {policy!r}: {exc}") from None

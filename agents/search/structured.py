@@ -1,5 +1,5 @@
 """A small structured semi-active controller whose gains are found by direct policy search
-(:mod:`agents.search`, CMA-ES on the episode J).
+(:mod:`agents.search.cmaes`, CMA-ES on the episode J).
 
 Every control instant each device i (x-devices 1–8, then y-devices 1–8, SPEC §1.3) gets
 
@@ -306,7 +306,7 @@ class StructuredPolicy(MeasuredPolicy):
         return shaped_like(obs, self.combine(self.features(obs)))
 
     def lane_kernel(self) -> StructuredLanes:
-        """The compiled twin (:class:`agents.structured_lanes.StructuredLanes`): the same
+        """The compiled twin (:class:`agents.search.structured_lanes.StructuredLanes`): the same
         law, features and estimators, L lanes per numba call (the policy protocol's hook)."""
         return StructuredLanes(self)
 

@@ -2,7 +2,7 @@
 
 ``ship_run("runs/ppo_s0", "ppo")`` copies the run's ``agent.json`` and its best model (and
 its normaliser, ``.npz``: a run with a pickled one is refused — convert it first with
-:func:`agents.loading.convert_pickled_run`) to ``agents/shipped/ppo/`` and writes
+:func:`agents.sb3.loading.convert_pickled_run`) to ``agents/shipped/ppo/`` and writes
 ``agents/shipped/ppo.json``
 (``{"kind": "sb3", "run": "ppo", …}`` with the provenance: command, seed, steps, wall time,
 validation score). The last model and the checkpoints stay behind, to keep the package
@@ -28,7 +28,7 @@ def ship_run(run: str | Path, name: str, note: str = "", extra: dict[str, Any] |
     meta_path, model, norm = run_files(run)
     if norm is not None and norm.suffix != ".npz":
         raise ValueError(f"{norm}: a pickled normaliser; the package ships only pickle-free runs "
-                         "(agents.loading.convert_pickled_run writes its .npz)")
+                         "(agents.sb3.loading.convert_pickled_run writes its .npz)")
     meta = json.loads(meta_path.read_text())
     dest = shipped_dir() / name
     dest.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The compiled twin of :class:`agents.structured.StructuredPolicy` (law S1, 12 or 14
+"""The compiled twin of :class:`agents.search.structured.StructuredPolicy` (law S1, 12 or 14
 features): the features of L lanes in one numba call
 (:func:`baselines.kernels.structured_features`), the weighted sum and clipping in another
 (:func:`baselines.kernels.structured_combine`). It has the reference's hooks for the

@@ -14,7 +14,7 @@ Loading a run folder runs no code from it (docs/trust.md):
   class from the algorithm's aliases (``hyperparams.policy`` of ``agent.json``), the spaces
   from their plain-JSON shape (the agent's action box [−1, 1]¹⁶), schedules by constants,
   ``train_freq`` from ``agent.json``,
-  ``policy_kwargs`` from ``agent.json`` (:func:`agents.zoo.kwargs_expression`), anything
+  ``policy_kwargs`` from ``agent.json`` (:func:`agents.sb3.zoo.kwargs_expression`), anything
   else by ``None`` (training-time state). The weights are read by SB3 ≥ 2.8 with
   ``torch.load(weights_only=True)``.
 
@@ -62,7 +62,7 @@ def load_pickled_normalizer(path: Path, what: str = "an old run's normaliser") -
 
     warnings.warn(f"{path}: unpickling {what} ({ALLOW_PICKLE_ENV}=1 / allow_pickle=True); "
                   "this runs any code the file holds — load only runs you trust, and convert them "
-                  "with agents.loading.convert_pickled_run", UserWarning, stacklevel=3)
+                  "with agents.sb3.loading.convert_pickled_run", UserWarning, stacklevel=3)
     try:
         with open(path, "rb") as f:
             norm = pickle.load(f)  # noqa: S301 - explicit, documented opt-in
@@ -85,7 +85,7 @@ def normalizer_path(model: Path) -> Path:
 # -- the normaliser -----------------------------------------------------------------
 def normalizer_state(norm: Any) -> dict[str, np.ndarray]:
     """A VecNormalize's statistics as plain arrays (a copy: later updates do not show). Over
-    Dict observations (a privileged critic's ``{"actor", "critic"}``, agents.privileged) the
+    Dict observations (a privileged critic's ``{"actor", "critic"}``, agents.sb3.privileged) the
     keys' statistics are concatenated in the space's key order: the flat layout the
     observation had before it was split (the keys are updated together, so one count)."""
     rms = norm.obs_rms
@@ -202,7 +202,7 @@ def _box_shape(entry: Any, key: str, source: str) -> tuple[int, ...]:
 
 def _action_size(meta: dict[str, Any]) -> int:
     """The action size of the run's spec (its action form, agents.spec); 16 without one."""
-    from .spec import AgentSpec
+    from ..spec import AgentSpec
 
     try:
         return AgentSpec.from_dict(meta["spec"]).action_size
@@ -260,7 +260,7 @@ def load_model(cls: type, path: Path, meta: dict[str, Any], device: str = "cpu",
                overrides: dict[str, Any] | None = None) -> Any:
     """An SB3 model from its zip without unpickling anything (see module docstring).
     ``overrides``: further ``custom_objects`` (an RL Zoo run's action space, e.g.
-    ``Box(0, 1, (16,))``, :mod:`agents.zoo_runs`), applied after the replacements."""
+    ``Box(0, 1, (16,))``, :mod:`agents.sb3.zoo_runs`), applied after the replacements."""
     import stable_baselines3
 
     version = tuple(int(p) for p in stable_baselines3.__version__.split(".")[:2] if p.isdigit())
