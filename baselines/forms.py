@@ -17,14 +17,14 @@ form          commands                                    action size        neu
 ``blend``     v = (1 − w)·v_A + w·v_B, w = (a + 1)/2      2 (direction) or   −1
                                                           8 (location)
 ``gains``     v = clip(g·v_A, 0, 1), g = 1 + range·a      2, 8 or 16         0
-``modulate``  the structured law (agents.structured) with  len(features)      0
+``modulate``  the structured law (agents.search.structured) with  len(features)      0
               weights θ_f = θ_f0 + scale·a_f per lane
 ============  ==========================================  =================  ==========
 
 Per-direction values apply (x, y) to devices 1–8 and 9–16; per-location values
 (l_1 … l_8) to devices l and l + 8 alike.
 
-``modulate`` needs a policy with the hook of :class:`agents.structured.StructuredPolicy`
+``modulate`` needs a policy with the hook of :class:`agents.search.structured.StructuredPolicy`
 (``feature_names``, ``require_features(names)``, ``features(obs)``,
 ``combine(phi, weight_offsets)``), used by duck typing: baselines never import agents.
 
@@ -225,7 +225,7 @@ class Modulate(Form):
         super().bind(policies)
         p = policies[0]
         if not all(hasattr(p, h) for h in ("feature_names", "require_features", "features", "combine")):
-            raise ValueError(f"modulate needs a structured law (agents.structured.StructuredPolicy, "
+            raise ValueError(f"modulate needs a structured law (agents.search.structured.StructuredPolicy, "
                              f"e.g. agent:cmaes), got {type(p).__name__}")
         bad = [f for f in self.features if f not in p.feature_names]
         if bad:

@@ -3,7 +3,7 @@
 Each function steps L lanes in one call, with the same arithmetic in the same order as
 the reference classes (:class:`~baselines.hierarchical.Hierarchical`,
 :class:`~baselines.hierarchical.AbsoluteVelocityObserver`,
-:class:`~baselines.clipped_optimal.ClippedOptimal`, ``agents.structured.StructuredPolicy``)
+:class:`~baselines.clipped_optimal.ClippedOptimal`, ``agents.search.structured.StructuredPolicy``)
 except that matrix products are plain loops (the reference's go through BLAS): one step's
 commands agree to ~1e-15 (``tests/test_compiled_controllers.py`` checks 1e-12). The
 inverse model is the compiled one of :mod:`mr_isolation_env.plant.inverse`.
@@ -19,7 +19,7 @@ from numba import njit
 
 from mr_isolation_env.plant.inverse import inverse_command_scalar
 
-#: feature order of the structured law (agents.structured.FEATURES) as kernel codes
+#: feature order of the structured law (agents.search.structured.FEATURES) as kernel codes
 F_BIAS, F_STROKE, F_VELOCITY, F_AWAY, F_AWAY_STROKE, F_SKY, F_SKY_VELOCITY, F_ABS_VELOCITY, \
     F_FORCE, F_LQG, F_LQG_FORCE, F_HIER, F_ELAPSED, F_PEAK_STROKE = range(14)
 #: velocity sources of the hierarchical rule (baselines.hierarchical.VELOCITIES)

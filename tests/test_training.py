@@ -78,6 +78,12 @@ def test_validation_keeps_the_best_model_by_J(tmp_path):
     meta = json.loads((tmp_path / "run" / "agent.json").read_text())
     scores = [c["score"] for c in meta["learning_curve"]]
     assert len(scores) >= 2 and meta["best"]["score"] == min(scores) == res.best_score
+    # each point's wall clock since training began: increasing, validation time excluded in
+    # train_s, and within the run's wall time
+    walls = [c["wall_s"] for c in meta["learning_curve"]]
+    assert walls == sorted(walls) and walls[-1] <= meta["wall_s"]
+    assert all(0 <= c["train_s"] <= c["wall_s"] for c in meta["learning_curve"])
+    assert meta["learning_curve"][-1]["train_s"] < walls[-1]  # an earlier validation took time
     assert (tmp_path / "run" / "best_model.zip").is_file()
     assert (tmp_path / "run" / "best_vecnormalize.npz").is_file()
     assert not list((tmp_path / "run").rglob("*.pkl"))  # nothing pickled (docs/trust.md)

@@ -153,9 +153,13 @@ def _callbacks(spec: AgentSpec, out: Path, eval_freq: int, checkpoint_freq: int,
 
             make.env_config = spec.env_config(training=False)
             t0 = time.perf_counter()
+            # wall time (s) since training began, earlier validations included (wall_s) and
+            # excluded (train_s): the score per hour of wall time (issue 27)
+            elapsed = t0 - timing.get("start", t0)
+            clock = {"wall_s": round(elapsed, 2), "train_s": round(elapsed - timing["validation_s"], 2)}
             scores = validation_scores(make, spec, spec.val_suite, spec.val_records)
             timing["validation_s"] += time.perf_counter() - t0
-            entry = {"timesteps": int(self.num_timesteps), **scores}
+            entry = {"timesteps": int(self.num_timesteps), **clock, **scores}
             curve.append(entry)
             for j in (*J_NAMES, "score"):
                 self.logger.record(f"val/{j}", scores[j])
@@ -333,7 +337,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
         log(f"{cls.__name__} trains whole rollouts of {rollout_rounded(model, 1):,} steps (all "
             f"{n} lanes): {requested:,} steps asked, {total:,} trained")
     stop: dict[str, str] = {}
-    t0 = time.perf_counter()
+    t0 = timing["start"] = time.perf_counter()
 
     def result(status: str) -> TrainResult:
         wall = time.perf_counter() - t0
