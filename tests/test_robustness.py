@@ -135,3 +135,31 @@ def test_train_and_search_check_the_preset(command):
 
     res = CliRunner().invoke(app, [command, "--randomise", "wild", "--out", "/nonexistent/x"])
     assert res.exit_code != 0 and "unknown preset" in res.output and "--randomise" in res.output
+
+
+def test_a_policy_observing_state_fields_runs_under_draws():
+    """A policy whose observation holds env-filled fields (``elapsed_time``; a learned agent's
+    usual input) is evaluated under plant draws: the sensors measure the measured fields only,
+    the time field is filled by the runner (t = k·0.005 s over its 30 s scale), and on the
+    nominal plant it gives the harness's J bit for bit."""
+    from mr_isolation_env.plant.observation import DEFAULT_FIELDS
+
+    seen = []
+
+    class Clock:
+        def act(self, obs):
+            seen.append(np.array(obs[:, -1]))
+            return np.full((obs.shape[0], 16), 0.5)
+
+    def factory(env):
+        return Clock()
+
+    factory.env_config = {"observation": (*DEFAULT_FIELDS, "elapsed_time")}
+    df = evaluate_robustness({"clock": factory}, randomise="moderate", draws=2, seed=0, **ONE)
+    assert len(df) == 2 and np.all(np.isfinite(df[list(J_NAMES)].to_numpy()))
+    t = np.concatenate(seen)
+    np.testing.assert_allclose(t[:3], [0.0, 0.005 / 30, 0.010 / 30], atol=1e-12)
+    seen.clear()
+    nominal = evaluate_robustness({"clock": factory}, **ONE)
+    harness = evaluate({"clock": factory}, **ONE)
+    np.testing.assert_array_equal(nominal[list(J_NAMES)].to_numpy(), harness[list(J_NAMES)].to_numpy())

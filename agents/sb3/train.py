@@ -10,6 +10,10 @@
   statistics as plain arrays, :mod:`agents.sb3.safe_files`: loading never unpickles);
 * ``checkpoints/`` and ``tb/`` (TensorBoard logs, the validation J1–J9 under ``val/``).
 
+An agent over a base law (a form with the neutral a = 0: residual, gains, modulate) starts
+at that law exactly: its action-mean layer is zeroed (:mod:`.neutral_start`;
+``agent.json``'s ``neutral_start``).
+
 ``agent.json`` is written when the run starts (``"status": "running"``) and updated at
 every checkpoint and at the end (``"done"``). Every ``checkpoint_freq`` steps (default
 50 000) the last model is saved (``model.zip`` + ``vecnormalize.npz``, and a copy in
@@ -55,6 +59,7 @@ from mr_isolation_env.criteria.indices import J_NAMES
 
 from ..spec import AgentSpec
 from .safe_files import normalizer_from_state, normalizer_path, normalizer_state, save_normalizer
+from .neutral_start import start_at_neutral
 from .zoo import algorithm_class, kwargs_expression, load_hyperparams, split_hyperparams
 
 #: default steps between checkpoints of the last model: 4 s (voltage action, docs/training.md's
@@ -329,6 +334,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
             tb = None
     model = cls(policy, env, seed=seed, device=device, verbose=verbose,
                 tensorboard_log=tb, **kwargs)
+    neutral = start_at_neutral(model, spec.action)  # over a base law: start at the law
     curve: list[dict[str, Any]] = []
     best: dict[str, Any] = {}
     timing = {"validation_s": 0.0}
@@ -351,7 +357,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
                 "env_steps_per_s": res.env_steps_per_s, "env_time_share": res.env_time_share,
                 "normalize": use_norm, "checkpoint_freq": checkpoint_freq, "best": best,
                 "learning_curve": curve, "command": command, "requested_timesteps": requested,
-                "time_limit_s": time_limit_s, **stop}
+                "time_limit_s": time_limit_s, "neutral_start": neutral, **stop}
         write_text_atomic(out / "agent.json", json.dumps(meta, indent=1, default=str))
         return res
 

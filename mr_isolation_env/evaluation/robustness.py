@@ -34,7 +34,7 @@ from ..sim.actuators import Actuators
 from ..sim.batch_runner import run_peaks_batch
 from ..policy import lane_kernel
 from ..sim.simulation import DT, N_SUB
-from .harness import _cases, _policy_config, make_env
+from .harness import _cases, _Lanes, _policy_config, make_env
 
 METRICS = (*J_NAMES, *PEAK_NAMES)
 STATS = ("mean", "p90", "worst")
@@ -188,14 +188,14 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
                         p.reset(n)
                     except TypeError:
                         p.reset()
-            acts = [p.act if hasattr(p, "act") else p for p in pols]
-
-            def all_policies(obs: np.ndarray, acts=acts) -> np.ndarray:
-                return np.concatenate([np.asarray(a(obs[j * n:(j + 1) * n]), dtype=float).reshape(n, 16)
-                                       for j, a in enumerate(acts)])
-
+            # side by side, policy-major; where every one is a compiled twin of a controller
+            # with a whole-record loop, the sensors, latency and controllers run compiled
+            all_policies = _Lanes([p if callable(getattr(p, "act_into", None))
+                                   else (p.act if hasattr(p, "act") else p) for p in pols], n)
             L = n * len(names)
+            # state fields (elapsed time, running J) are filled against this draw's normalisers
             peaks = run_peaks_batch(plant, grounds * len(names), all_policies, sensors=sensors,
+                                    layout=env.observation_layout, normalisers=list(unc) * len(names),
                                     n_sub=n_sub, rng=np.random.default_rng([seed, i]),
                                     progress=progress, actuators=Actuators(L, latency, faults, DT))
             for j, name in enumerate(names):
@@ -227,7 +227,7 @@ def _plant_of(env, fixed: PlantDraw | None, d: PlantDraw | None) -> tuple[Any, S
             noise += x.sensor_noise
             delay += x.measurement_delay
             latency += x.latency
-    return plant, Sensors(env.observation_layout, noise, delay), latency
+    return plant, Sensors(env.observation_layout.sensor_layout, noise, delay), latency
 
 
 def summarise(df: pd.DataFrame) -> pd.DataFrame:
