@@ -321,10 +321,17 @@ def test_evaluation_rows_are_the_same_from_the_cache(monkeypatch, tmp_cache):
     nc.clear_memory()
     off = harness.evaluate(pol, **kw)
     assert calls == [1]
-    for df in (cached, off):
-        assert df.to_csv() == first.to_csv()
-        js = list(harness.J_NAMES)
-        assert df[js].to_numpy().tobytes() == first[js].to_numpy().tobytes()
+    js = list(harness.J_NAMES)
+    assert cached.to_csv() == first.to_csv()
+    assert cached[js].to_numpy().tobytes() == first[js].to_numpy().tobytes()
+    # with the cache off the normalisers are simulated here: bit for bit on the CPU that
+    # built the shipped table, else to 1e-12 (reassociating kernels round per CPU)
+    with np.load(nc.SHIPPED) as z:
+        same_cpu = str(z["cpu"]) == nc.host_cpu()
+    if same_cpu:
+        assert off[js].to_numpy().tobytes() == first[js].to_numpy().tobytes()
+    else:
+        np.testing.assert_allclose(off[js].to_numpy(), first[js].to_numpy(), rtol=1e-12, atol=0)
 
 
 def test_open_loop_cache_rejects_bad_commands_and_stores_nothing(short_ground, tmp_cache):

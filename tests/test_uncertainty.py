@@ -36,8 +36,16 @@ def _episode(env, options=None, seed=3, steps=None, action=None):
 def test_nominal_preset_reproduces_todays_J_bitwise(spec):
     env = MRBaseIsolationEnv({"records": ["Kobe"], "randomise": spec})
     info0, info, ret = _episode(env, {"orientation": "FP-x/FN-y"})
-    assert info["J"] == TODAY_J
-    assert ret == TODAY_RETURN
+    # bit for bit against the env without the key, run here (the kernels reassociate, so
+    # another CPU rounds differently from the one that recorded TODAY_J) ...
+    _, plain, plain_ret = _episode(MRBaseIsolationEnv({"records": ["Kobe"]}),
+                                   {"orientation": "FP-x/FN-y"})
+    assert info["J"] == plain["J"]
+    assert ret == plain_ret
+    # ... and to 1e-12 against bc99858's figures
+    for j, v in TODAY_J.items():
+        assert info["J"][j] == pytest.approx(v, rel=1e-12, abs=0)
+    assert ret == pytest.approx(TODAY_RETURN, rel=1e-12, abs=0)
     assert "plant" not in info0
 
 
