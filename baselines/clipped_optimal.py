@@ -36,7 +36,6 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from mr_isolation_env.plant.model import ControlModel
 from mr_isolation_env.plant.observation import ObservationLayout
@@ -137,6 +136,9 @@ def solve_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np
     that fails too, the doubling on Q + ε·I (ε = 1e-9·max|Q|, a regularisation that
     changes the gains by O(ε)). Raises ``ValueError`` only if none gives a stabilising X.
     """
+    from scipy.linalg import solve_discrete_are  # here: scipy.linalg costs ~0.4 s to import,
+    # and a design cached on disk (design_cache) needs none of it
+
     candidates = []
     try:
         candidates.append(solve_discrete_are(A, B, Q, R))

@@ -27,6 +27,14 @@ class _Constant:
         subclass whose commands depend on the observation must set it to None."""
         return np.full(16, self.value)
 
+    def closed_loop_block(self):
+        """The plant under this constant command in one compiled loop, with the sensors
+        and latency of a randomised evaluation (:func:`.closed_loop.block_runner`; the
+        protocol's optional hook, :func:`mr_isolation_env.policy.closed_loop_block`)."""
+        from .closed_loop import block_runner
+
+        return block_runner(self) if self.open_loop_command is not None else None
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         shape = (16,) if np.ndim(obs) == 1 else (np.shape(obs)[0], 16)
         return np.full(shape, self.value)

@@ -142,9 +142,15 @@ print(json.dumps([300 * 256 / (w2 - w), 300 * 256 / (c2 - c)]))
 #: agent steps of the training figure (x 4 control steps each: action_repeat 4)
 TRAIN_STEPS = 8192
 TRAINING_BASE = CLOCKS + f"""
-import tempfile
+import os, tempfile
 from agents.spec import AgentSpec
-from agents.sb3.train import train
+# the side's own layout: agents/train.py before issue #27's wings, agents/sb3/train.py after
+# (an editable install maps agents.sb3 to the working tree, so look in this side's root)
+root = os.environ["PYTHONPATH"].split(os.pathsep)[0]
+if os.path.isfile(os.path.join(root, "agents", "sb3", "train.py")):
+    from agents.sb3.train import train
+else:
+    from agents.train import train
 spec = AgentSpec(algorithm="ppo", val_suite=None, action="residual", base="hierarchical",
                  features=("lqg",), action_repeat=4)
 with tempfile.TemporaryDirectory() as out:

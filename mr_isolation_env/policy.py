@@ -63,7 +63,9 @@ def closed_loop_block(policy: Any) -> Callable | None:
     batch runner's Python loop does it with measurements passed through; ``run`` =
     (src, inv_scale, acc, norm, weights, dt, terms, reward) as ``observe_lanes`` takes
     them; ``bad_obs[l]``/``bad_cmd[l]`` (int64, −1) receive the first step with a
-    non-finite sample / command."""
+    non-finite sample / command. An optional last argument ``io`` = (noise, Z, dbuf,
+    lbuf) carries the sensors' noise and delay and the actuators' latency (see
+    ``baselines/closed_loop.py``; None: passed through)."""
     make = getattr(policy, "closed_loop_block", None)
     return make() if callable(make) else None
 

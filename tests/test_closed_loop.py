@@ -5,8 +5,9 @@
   hierarchical (two velocity sources) and clipped-optimal — lanes are independent and
   every lane runs the same compiled functions in the same order on one-lane slices;
 * ``evaluate`` runs these controllers through the compiled loop (the per-step path is
-  patched to raise), and falls back to the per-step path where the loop does not apply
-  (noisy sensors, a policy without a compiled twin);
+  patched to raise), noisy sensors included, and falls back to the per-step path where
+  the loop does not apply (state fields in the observation, a policy without a compiled
+  twin);
 * a non-finite response raises the per-step path's error, naming the same lane.
 """
 
@@ -82,11 +83,20 @@ def test_evaluate_uses_the_compiled_loop(tables):
 
 
 def test_falls_back_where_the_loop_does_not_apply():
+    """State fields in the observation (filled in Python) take the per-step path; noisy
+    sensors no longer do (tests/test_compiled_randomised.py checks them bit for bit)."""
+    from mr_isolation_env.plant.observation import DEFAULT_FIELDS
+
+    f = {"hierarchical": policy_factory("hierarchical")}
     with mock.patch.object(batch_runner, "closed_loop_block", side_effect=AssertionError("called")):
-        f = {"hierarchical": policy_factory("hierarchical")}
         t = evaluate(f, records=RECORDS[:1], orientations=("FP-x/FN-y",),
-                     config={"sensor_noise": 0.02})
+                     config={"observation": (*DEFAULT_FIELDS, "elapsed_time")})
     assert np.all(np.isfinite(t[list(J_NAMES)].to_numpy()))
+    with mock.patch.object(batch_runner, "policy_commands", side_effect=AssertionError("per step")), \
+            mock.patch.object(harness._Lanes, "act_into", side_effect=AssertionError("per step")):
+        noisy = evaluate(f, records=RECORDS[:1], orientations=("FP-x/FN-y",),
+                         config={"sensor_noise": 0.02})
+    assert np.all(np.isfinite(noisy[list(J_NAMES)].to_numpy()))
     env = make_env()
     plain = harness._Lanes([lane_kernel(policy_factory("hierarchical")(env)),
                             lambda obs: np.zeros((obs.shape[0], 16))], 1)

@@ -163,6 +163,9 @@ def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks,
         elif kernel is not None:
             kernel.reset(n)
             acts[name] = kernel
+        elif (engine == "compiled" and callable(getattr(policy, "closed_loop_block", None))
+              and callable(policy)):
+            acts[name] = policy  # a passive policy under noisy sensors: its compiled loop
         else:
             acts[name] = policy.act if hasattr(policy, "act") else policy
     total = _batch_steps(grounds)
@@ -213,9 +216,9 @@ class _Lanes:
             return None
         n = self.n
 
-        def block(sim, G, lengths, lo, hi, k0, k1, run, bad_obs, bad_cmd) -> None:
+        def block(sim, G, lengths, lo, hi, k0, k1, run, bad_obs, bad_cmd, io=None) -> None:
             for i, b in enumerate(blocks):
-                b(sim, G, lengths, lo + i * n, lo + (i + 1) * n, k0, k1, run, bad_obs, bad_cmd)
+                b(sim, G, lengths, lo + i * n, lo + (i + 1) * n, k0, k1, run, bad_obs, bad_cmd, io)
         return block
 
     def act_into(self, obs: np.ndarray, out: np.ndarray) -> None:

@@ -31,7 +31,7 @@ from ..plant.faults import FaultScenario, get_scenario
 from ..plant.observation import DEFAULT_FIELDS, Sensors
 from ..plant.uncertainty import FACTORS, PlantDraw, draw, fixed_draw, perturbed_building, resolve
 from ..sim.actuators import Actuators
-from ..sim.batch_runner import run_peaks_batch
+from ..sim.batch_runner import run_peaks_batch, uncontrolled_running_peaks
 from ..policy import lane_kernel
 from ..sim.simulation import DT, N_SUB
 from .harness import _cases, _Lanes, _policy_config, make_env
@@ -181,7 +181,11 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
     for i, d in enumerate(plant_draws):
         for env, names, pols in built:
             plant, sensors, latency = _plant_of(env, fixed, d)
-            unc = run_peaks_batch(plant.uncontrolled(), grounds, None, n_sub=n_sub, progress=progress)
+            # the normalisers as the harness finds them (memory, the shipped table, the disk
+            # cache): the nominal rows equal `evaluate`'s bit for bit on any machine; a
+            # perturbed plant has its own key and is not written to disk
+            unc = uncontrolled_running_peaks(plant, grounds, n_sub=n_sub,
+                                             disk=d is None and fixed is None, progress=progress)
             for p in pols:
                 if hasattr(p, "reset"):
                     try:
@@ -191,6 +195,7 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
             # side by side, policy-major; where every one is a compiled twin of a controller
             # with a whole-record loop, the sensors, latency and controllers run compiled
             all_policies = _Lanes([p if callable(getattr(p, "act_into", None))
+                                   or (callable(p) and callable(getattr(p, "closed_loop_block", None)))
                                    else (p.act if hasattr(p, "act") else p) for p in pols], n)
             L = n * len(names)
             # state fields (elapsed time, running J) are filled against this draw's normalisers

@@ -34,6 +34,11 @@ class Actuators:
         self._done: set[int] = set()
 
     @property
+    def faults(self) -> bool:
+        """True when a fault acts (stuck or disconnected devices), not only a latency."""
+        return bool(self._faults)
+
+    @property
     def passthrough(self) -> bool:
         """True when commands reach the plant unchanged."""
         return self.latency == 0 and not self._faults

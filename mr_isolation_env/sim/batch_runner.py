@@ -47,6 +47,12 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
     their record's end are frozen. ``progress(n)`` is called every 500 steps.
     ``actuators``: latency and device faults between the commands and the plant
     (:class:`.actuators.Actuators` for L lanes; None: commands reach the plant as given).
+
+    A policy with a whole-record compiled loop (:func:`~..policy.closed_loop_block`: the
+    compiled twins of hierarchical and clipped-optimal) runs through it — the sensors'
+    noise and delay and the actuators' latency inside it — unless there are state fields,
+    device faults or a simulator off its fast path: the same peaks bit for bit, the same
+    normals drawn from ``rng``.
     """
     if (policy is None or not model.with_devices) and (actuators is None or actuators.passthrough):
         # zero commands, nothing observed: the compiled open-loop run, the same peaks bit for bit
@@ -77,12 +83,15 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
         actuators.reset(sim)
         if actuators.passthrough:
             actuators = None
-    block = (closed_loop_block(policy) if controlled and sim.fast and sensors.passthrough
-             and state is None and actuators is None else None)
+    block = (closed_loop_block(policy) if controlled and sim.fast and state is None
+             and (actuators is None or not actuators.faults) else None)
     if block is not None:
-        # the plant and the controller compiled together, block by block: the same peaks
+        # the plant, the sensors, the controller and the actuators compiled together,
+        # block by block: the same peaks, the same draws from ``rng``
+        if sensors.noise > 0.0 and rng is None:
+            raise ValueError("sensor noise needs an RNG")
         _closed_loop(block, sim, G, lengths, (src, inv_scale, acc, norm, weights, dt, terms, reward),
-                     progress)
+                     progress, sensors, 0 if actuators is None else actuators.latency, rng)
         return [peaks_from_running(acc[i]) for i in range(L)]
     for k in range(n_max):
         y = sim.outputs(active)  # a lane past its record's end keeps its last sample
@@ -112,17 +121,31 @@ def run_peaks_batch(model: BuildingModel, grounds: list[np.ndarray],
 
 
 def _closed_loop(block: Callable, sim: Simulator, G: np.ndarray, lengths: np.ndarray, run: tuple,
-                 progress: Callable[[int], None] | None) -> None:
+                 progress: Callable[[int], None] | None, sensors: Sensors, latency: int = 0,
+                 rng: np.random.Generator | None = None) -> None:
     """Every lane of ``sim`` through its record by a policy's compiled whole-record loop
     (:func:`~mr_isolation_env.policy.closed_loop_block`), :data:`.open_loop.BLOCK_STEPS`
-    steps a call; the errors of the Python loop (the first bad step of any lane)."""
+    steps a call; the errors of the Python loop (the first bad step of any lane).
+
+    ``sensors``' noise and delay and the actuators' ``latency`` (steps) run inside the
+    loop (its ``io``). The noise of steps k0 … k1 − 1 is drawn from ``rng`` before their
+    block as one (steps, L, n) array: the per-step path draws (L, n) at every step
+    k < n_max − 1 (:meth:`~..plant.observation.Sensors.postprocess`), and a Generator fills
+    an array in C order, so the normals are the same, in the same order and number."""
     n_max, L = G.shape[:2]
+    n_obs = run[0].shape[0]
     lengths = np.asarray(lengths, dtype=np.int64)
     bad_obs = np.full(L, -1, dtype=np.int64)
     bad_cmd = np.full(L, -1, dtype=np.int64)
+    noise = float(sensors.noise)
+    dbuf = np.zeros((sensors.delay_steps + 1, L, n_obs))
+    lbuf = np.zeros((int(latency) + 1, L, N_DEVICES))
+    Z = np.zeros((0, L, n_obs))
     for k0 in range(0, n_max, BLOCK_STEPS):
         k1 = min(k0 + BLOCK_STEPS, n_max)
-        block(sim, G, lengths, 0, L, k0, k1, run, bad_obs, bad_cmd)
+        if noise > 0.0:
+            Z = rng.standard_normal((max(min(k1, n_max - 1) - k0, 0), L, n_obs))
+        block(sim, G, lengths, 0, L, k0, k1, run, bad_obs, bad_cmd, (noise, Z, dbuf, lbuf))
         k_obs = int(bad_obs[bad_obs >= 0].min()) if np.any(bad_obs >= 0) else n_max
         k_cmd = int(bad_cmd[bad_cmd >= 0].min()) if np.any(bad_cmd >= 0) else n_max
         if k_obs < n_max and k_obs <= k_cmd:
