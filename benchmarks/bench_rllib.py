@@ -7,7 +7,7 @@ rollouts (4 096 env steps an iteration), 5 epochs of 1 024-sample minibatches, a
 MLP, one PyTorch thread in this process (``torch.set_num_threads(1)``) and one in each Ray
 worker (``sweeps.runner.WORKER_ENV``):
 
-* ``sb3`` — SB3 PPO built as ``agents.sb3.train`` builds it (shipped ``ppo.yml``, VecNormalize);
+* ``sb3`` — SB3 PPO built as ``agents.sb3.train`` builds it (``ppo_small.yml``, the 16-lane PPO that ``rllib_ppo.yml`` mirrors; VecNormalize);
 * ``rllib`` / ``rllib, 1 remote runner`` — ``sweeps.rllib.ppo_config`` of this tree, the env
   runner in this process (``num_env_runners: 0``, the shipped setting) or in one Ray actor;
 * ``BASE`` / ``BASE, local runner`` — ``sweeps/rllib.py`` and ``rllib_ppo.yml`` of the
@@ -49,7 +49,7 @@ def sb3_contender():
     from agents.sb3.zoo import algorithm_class, load_hyperparams, split_hyperparams
 
     spec = AgentSpec(algorithm="ppo", val_suite=None)
-    run, kwargs = split_hyperparams(load_hyperparams("ppo"), n_actions=spec.action_size)
+    run, kwargs = split_hyperparams(load_hyperparams("ppo_small"), n_actions=spec.action_size)
     n = int(run["n_envs"])
     env = VecNormalize(VecMonitor(SB3VecEnv(n, spec=spec, seed=0)), gamma=float(kwargs.get("gamma", 0.99)))
     model = algorithm_class("ppo")(run.get("policy", "MlpPolicy"), env, seed=0, device="cpu", **kwargs)
