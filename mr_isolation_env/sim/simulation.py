@@ -93,6 +93,12 @@ class Simulator:
         self._z = np.zeros((L, N_STATE))
         if self.fast:
             self._modal = m = _modal(model, h)
+            # z = 2 Re(q Vᵀ) as two real products of contiguous operands: numpy's complex
+            # matmul on the arena's q (complex, not 16-byte aligned) and Vᵀ (a strided view)
+            # skips BLAS, ~7.5 ms at L = 64 against ~0.06 ms (the privileged critic's
+            # plant_state reads it at every control step)
+            self._VrT = np.ascontiguousarray(m.V.real.T)
+            self._ViT = np.ascontiguousarray(m.V.imag.T)
             self._Cb, self._Cm, self._rows_m = _modal_outputs(self._Cz, m.V)
             consts = {"lam_h": m.lam_h, "Gg": m.Gg, "Gf": m.Gf, "Vb": m.Vb, "Gfb": m.Gfb,
                       "P": self._P, "p": self._p, "Cb": self._Cb, "Cm": self._Cm, "Dr": self._Dr,
@@ -127,7 +133,8 @@ class Simulator:
     def z(self) -> np.ndarray:
         """Plant states (L, 54) (reconstructed from the modal state on the fast path)."""
         if self.fast:
-            return 2.0 * (self._q @ self._modal.V.T).real
+            q = self._q
+            return 2.0 * (q.real @ self._VrT - q.imag @ self._ViT)
         return self._z
 
     def reset(self, lanes: np.ndarray | None = None) -> None:
