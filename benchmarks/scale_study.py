@@ -218,6 +218,10 @@ def figure(path: Path, curves: dict[str, list[list[dict]]], controls: dict[str, 
         if first is not None:
             for (name, v), ls in zip(first["controls"].items(), ("--", ":", "-.")):
                 ax.axhline(v["score"], color="k", ls=ls, lw=1, label=name)
+        for arm, v in controls.items():  # each form's best constant action (grey, dotted)
+            best = v["best_constant"]
+            ax.axhline(best["score"], color="0.5", ls=(0, (1, 3)), lw=1.2,
+                       label=f"best constant of {arm}: {best['name']}")
         ax.set_ylabel("validation J3 + J4 + J5 (14 cases)")
         ax.grid(alpha=0.3)
     axes[0].set_xlabel("decisions")
