@@ -66,6 +66,14 @@ def _sample(l, g, k, G, pl, run, obs, one, first):
 
 
 @njit(cache=True)
+def _lane_scratch(pl, cmd):
+    """One lane's scratch for :func:`_sample` and :func:`_advance`: the plant step's work
+    row, the applied commands (1, 16) and the active / first-sample flags (1,)."""
+    return (np.empty((1, work_size(pl[0].shape[1]))), np.empty((1, cmd.shape[1])),
+            np.ones(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_))
+
+
+@njit(cache=True)
 def _sense(l, g, k, k0, obs, io, bound, obs32):
     """What lane ``l``'s controller reads at step k (the runner's lane ``g`` in ``io``): its
     measurement ``obs[l]`` delayed by D steps (``dbuf`` (D + 1, L, n), the last D + 1
@@ -141,10 +149,7 @@ def _hierarchical_loop(k0, k1, off, lengths, G, pl, n_sub, has_devices, w_step, 
         n = lengths[l]
         if bad_obs[l] >= 0 or bad_cmd[l] >= 0 or k0 >= n:
             continue
-        work = np.empty((1, work_size(pl[0].shape[1])))
-        app = np.empty((1, cmd.shape[1]))
-        one = np.ones(1, dtype=np.bool_)
-        first = np.zeros(1, dtype=np.bool_)
+        work, app, one, first = _lane_scratch(pl, cmd)
         s = slice(l, l + 1)
         g = off + l
         for k in range(k0, min(k1, n)):
@@ -172,10 +177,7 @@ def _clipped_optimal_loop(k0, k1, off, lengths, G, pl, n_sub, has_devices, w_ste
         n = lengths[l]
         if bad_obs[l] >= 0 or bad_cmd[l] >= 0 or k0 >= n:
             continue
-        work = np.empty((1, work_size(pl[0].shape[1])))
-        app = np.empty((1, cmd.shape[1]))
-        one = np.ones(1, dtype=np.bool_)
-        first = np.zeros(1, dtype=np.bool_)
+        work, app, one, first = _lane_scratch(pl, cmd)
         s = slice(l, l + 1)
         g = off + l
         for k in range(k0, min(k1, n)):
@@ -202,10 +204,7 @@ def _constant_loop(k0, k1, off, lengths, G, pl, n_sub, has_devices, w_step, run,
         n = lengths[l]
         if bad_obs[l] >= 0 or bad_cmd[l] >= 0 or k0 >= n:
             continue
-        work = np.empty((1, work_size(pl[0].shape[1])))
-        app = np.empty((1, cmd.shape[1]))
-        one = np.ones(1, dtype=np.bool_)
-        first = np.zeros(1, dtype=np.bool_)
+        work, app, one, first = _lane_scratch(pl, cmd)
         g = off + l
         for k in range(k0, min(k1, n)):
             if not _sample(l, g, k, G, pl, run, obs, one, first):

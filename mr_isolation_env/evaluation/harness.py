@@ -163,11 +163,9 @@ def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks,
         elif kernel is not None:
             kernel.reset(n)
             acts[name] = kernel
-        elif (engine == "compiled" and callable(getattr(policy, "closed_loop_block", None))
-              and callable(policy)):
-            acts[name] = policy  # a passive policy under noisy sensors: its compiled loop
         else:
-            acts[name] = policy.act if hasattr(policy, "act") else policy
+            acts[name] = lane_entry(policy) if engine == "compiled" else (
+                policy.act if hasattr(policy, "act") else policy)
     total = _batch_steps(grounds)
     part = total * len(fixed) // max(len(names), 1)
     peaks: dict[str, list] = {}
@@ -197,6 +195,16 @@ def _run_group(env, factories: Mapping[str, Factory], cases, grounds, unc_peaks,
                       "_iso": float(h.iso)}
                      for (rec, o), h, u in zip(cases, peaks[name], unc_peaks)]
     return out
+
+
+def lane_entry(policy: Any) -> Any:
+    """What :class:`_Lanes` steps for a policy: the policy itself where it steps lanes
+    (``act_into``) or has a compiled whole-record loop (``closed_loop_block``: a passive
+    policy under noisy sensors or latency), else its ``act`` (or the callable)."""
+    if callable(getattr(policy, "act_into", None)) or (
+            callable(policy) and callable(getattr(policy, "closed_loop_block", None))):
+        return policy
+    return policy.act if hasattr(policy, "act") else policy
 
 
 class _Lanes:

@@ -34,7 +34,7 @@ from ..sim.actuators import Actuators
 from ..sim.batch_runner import run_peaks_batch, uncontrolled_running_peaks
 from ..policy import lane_kernel
 from ..sim.simulation import DT, N_SUB
-from .harness import _cases, _Lanes, _policy_config, make_env
+from .harness import _cases, _Lanes, _policy_config, lane_entry, make_env
 
 METRICS = (*J_NAMES, *PEAK_NAMES)
 STATS = ("mean", "p90", "worst")
@@ -194,9 +194,7 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
                         p.reset()
             # side by side, policy-major; where every one is a compiled twin of a controller
             # with a whole-record loop, the sensors, latency and controllers run compiled
-            all_policies = _Lanes([p if callable(getattr(p, "act_into", None))
-                                   or (callable(p) and callable(getattr(p, "closed_loop_block", None)))
-                                   else (p.act if hasattr(p, "act") else p) for p in pols], n)
+            all_policies = _Lanes([lane_entry(p) for p in pols], n)
             L = n * len(names)
             # state fields (elapsed time, running J) are filled against this draw's normalisers
             peaks = run_peaks_batch(plant, grounds * len(names), all_policies, sensors=sensors,
