@@ -24,6 +24,13 @@ if __name__ == "__main__":
     steps = int(sys.argv[1]) if len(sys.argv) > 1 else 200_000
     algo = sys.argv[2] if len(sys.argv) > 2 else "ppo"
     hyperparams = sys.argv[3] if len(sys.argv) > 3 else None
+    if hyperparams is not None:  # a bad name fails here, before any training, without a traceback
+        from agents.sb3.zoo import load_hyperparams
+
+        try:
+            load_hyperparams(hyperparams)
+        except (ValueError, OSError) as e:
+            sys.exit(f"bench_training.py: hyperparams {hyperparams!r}: {e}")
     print(machine())
     print(f"hyperparams: {hyperparams or algo}; load average {os.getloadavg()[0]:.2f}")
     for label, kw in (("voltage (default observation)", {}),
