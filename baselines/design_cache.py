@@ -8,45 +8,36 @@ The folder is the normaliser cache's (``$MR_ISOLATION_CACHE``, else
 sub-folder ``lqg``. The file name is a SHA-256 of the design key (the model and settings,
 :func:`~baselines.clipped_optimal.design_key`), the source of the module that computes
 the design, and the numpy and scipy versions, so an edited design or another library
-never reads a stale entry. Files are written atomically; an unreadable or inconsistent
-one is ignored (and rewritten).
+never reads a stale entry. Files are written atomically (:mod:`mr_isolation_env.disk_cache`);
+an unreadable or inconsistent one is ignored (and rewritten).
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from mr_isolation_env.atomic import write_atomic_with
+from mr_isolation_env.disk_cache import cache_root, read_arrays, write_arrays
 
-#: the environment variable of the normaliser cache (mr_isolation_env.sim.normaliser_cache)
-CACHE_ENV_VAR = "MR_ISOLATION_CACHE"
-OFF_VALUES = frozenset({"0", "off", "false", "no", "none"})
-#: the arrays of a design and their shapes' checks (rows, columns; None: any)
+#: the arrays of a design
 ARRAYS = ("K", "L", "Phi", "Gamma_F", "C")
 
 
 def cache_dir() -> Path | None:
     """The folder of the design files, or None when the cache is off."""
-    value = os.environ.get(CACHE_ENV_VAR, "").strip()
-    if value.lower() in OFF_VALUES:
-        return None
-    if value:
-        return Path(value).expanduser() / "lqg"
-    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "mr-isolation-env" / "lqg"
+    root = cache_root()
+    return None if root is None else root / "lqg"
 
 
 @lru_cache(maxsize=1)
 def _code_digest() -> str:
-    import scipy
+    from importlib.metadata import version
 
     src = (Path(__file__).resolve().parent / "clipped_optimal.py").read_bytes()
-    return hashlib.sha256(src + f"numpy {np.__version__} scipy {scipy.__version__}".encode()).hexdigest()
+    return hashlib.sha256(src + f"numpy {np.__version__} scipy {version('scipy')}".encode()).hexdigest()
 
 
 def _path(key: str) -> Path | None:
@@ -59,15 +50,14 @@ def _path(key: str) -> Path | None:
 def read(key: str) -> tuple[dict[str, np.ndarray], str] | None:
     """The arrays and measurement set stored for ``key``, or None (absent, off, unreadable,
     inconsistent: wrong shapes or non-finite values)."""
-    path = _path(key)
-    if path is None or not path.is_file():
+    stored = read_arrays(_path(key), ARRAYS + ("measurement",))
+    if stored is None:
         return None
     try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: np.array(f[k], dtype=np.float64) for k in ARRAYS}
-            measurement = str(f["measurement"])
-    except (OSError, KeyError, ValueError):
+        arrays = {k: np.asarray(stored[k], dtype=np.float64) for k in ARRAYS}
+    except (TypeError, ValueError):
         return None
+    measurement = str(stored["measurement"])
     K, L, Phi, G, C = (arrays[k] for k in ARRAYS)
     n = Phi.shape[0] if Phi.ndim == 2 else -1
     ok = (Phi.shape == (n, n) and K.ndim == 2 and K.shape[1] == n and G.shape == (n, K.shape[0])
@@ -79,16 +69,4 @@ def read(key: str) -> tuple[dict[str, np.ndarray], str] | None:
 def write(key: str, arrays: dict[str, np.ndarray], measurement: str) -> None:
     """Store a design for ``key`` atomically (nothing when the cache is off; a folder that
     cannot be written is skipped: the cache is an optimisation)."""
-    path = _path(key)
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-
-        def dump(tmp: str) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, measurement=np.array(measurement), **{k: arrays[k] for k in ARRAYS})
-
-        write_atomic_with(path, dump)
-    except OSError:
-        pass
+    write_arrays(_path(key), {"measurement": np.array(measurement), **{k: arrays[k] for k in ARRAYS}})

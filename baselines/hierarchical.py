@@ -98,7 +98,7 @@ class AbsoluteVelocityObserver:
     """
 
     def __init__(self, model: ControlModel, leak_time: float = DEFAULT_LEAK_TIME_S) -> None:
-        from scipy.linalg import expm
+        from mr_isolation_env.matrix_exp import expm  # scipy.linalg.expm, cached per machine
 
         if not (np.isfinite(leak_time) and leak_time >= 0):
             raise ValueError(f"leak_time must be ≥ 0 s (0: no leak), got {leak_time}")

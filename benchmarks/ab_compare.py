@@ -39,7 +39,14 @@ working tree.
 docs/speed.md): ``warm`` (default; one folder primed by the warm-up — a user's second
 run), ``cold`` (an empty folder per run — CI's first run; shipped normalisers still
 apply) or ``off`` (no cache and no shipped normalisers: everything computed). The
-base revision sees the same variable (older revisions ignore it). Ratios are tree/base:
+base revision sees the same variable (older revisions ignore it).
+
+``--bytecode`` (``default``): both sides' children run without ``PYTHONDONTWRITEBYTECODE``,
+so the warm-up writes each side's ``.pyc`` files and the timed runs read them, as in any
+Python install; a shell that sets the variable (this project's development VMs do)
+otherwise makes every run compile the ~60 project modules it imports from source
+(~0.13 s of the default ``evaluate``). ``env`` keeps the caller's setting: the figures
+of earlier notes (before 2026-12-21's third session) were taken that way. Ratios are tree/base:
 above 1 is faster for rates (steps/s), below 1 is faster for times (s).
 """
 from __future__ import annotations
@@ -207,10 +214,13 @@ def run_once(root: Path, figure: str, env: dict[str, str]) -> tuple[float, float
     return wall, cpu, hashlib.md5(res.stdout).hexdigest()
 
 
-def side_env(root: Path, cache: str, cache_dir: Path, threads: str = "") -> dict[str, str]:
-    """The environment of one run: its root first on PYTHONPATH, the cache setting and,
-    if given, ``MR_ISOLATION_THREADS``."""
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+def side_env(root: Path, cache: str, cache_dir: Path, threads: str = "",
+             bytecode: str = "default") -> dict[str, str]:
+    """The environment of one run: its root first on PYTHONPATH, the cache setting,
+    if given ``MR_ISOLATION_THREADS``, and (``bytecode="default"``) no
+    ``PYTHONDONTWRITEBYTECODE``."""
+    drop = {"PYTHONPATH"} | ({"PYTHONDONTWRITEBYTECODE"} if bytecode == "default" else set())
+    env = {k: v for k, v in os.environ.items() if k not in drop}
     env["PYTHONPATH"] = str(root)
     if threads:
         env["MR_ISOLATION_THREADS"] = threads
@@ -224,7 +234,7 @@ def side_env(root: Path, cache: str, cache_dir: Path, threads: str = "") -> dict
 
 
 def compare(rev: str, figures: list[str], repeats: int, cache: str, tree: Path = ROOT,
-            threads: str = "") -> dict:
+            threads: str = "", bytecode: str = "default") -> dict:
     """Run every figure ``repeats`` times per side, interleaved; medians, ratios, md5s."""
     with tempfile.TemporaryDirectory(prefix="ab-") as tmp:
         base = Path(tmp) / "base"
@@ -235,16 +245,16 @@ def compare(rev: str, figures: list[str], repeats: int, cache: str, tree: Path =
         for c in caches.values():
             c.mkdir()
         out: dict = {"rev": sha, "tree": str(tree), "repeats": repeats, "cache": cache,
-                     "threads": threads or "default", "figures": {},
+                     "threads": threads or "default", "bytecode": bytecode, "figures": {},
                      "load_before": os.getloadavg()}
         for fig in figures:
             for s, root in sides.items():  # warm-up: numba cache, file cache, warm normalisers
-                run_once(root, fig, side_env(root, cache, caches[s], threads))
+                run_once(root, fig, side_env(root, cache, caches[s], threads, bytecode))
             vals: dict[str, dict[str, list[float]]] = {s: {"wall": [], "cpu": []} for s in sides}
             md5s: dict[str, set[str]] = {s: set() for s in sides}
             for _ in range(repeats):
                 for s, root in sides.items():
-                    w, c, md5 = run_once(root, fig, side_env(root, cache, caches[s], threads))
+                    w, c, md5 = run_once(root, fig, side_env(root, cache, caches[s], threads, bytecode))
                     vals[s]["wall"].append(w)
                     vals[s]["cpu"].append(c)
                     if md5:
@@ -269,7 +279,8 @@ def table(res: dict) -> str:
     """Markdown table: medians and tree/base ratios, by wall time and by CPU time."""
     lines = [f"A/B: {res['rev'][:10]} (base) vs {res.get('tree', 'the working tree')}, "
              f"{res['repeats']} interleaved "
-             f"rounds, medians; cache {res['cache']}; threads {res.get('threads', 'default')}; load {res['load_before'][0]:.2f} → "
+             f"rounds, medians; cache {res['cache']}; threads {res.get('threads', 'default')}; "
+             f"bytecode {res.get('bytecode', 'env')}; load {res['load_before'][0]:.2f} → "
              f"{res['load_after'][0]:.2f}",
              "",
              "| figure | unit | base (wall) | tree (wall) | tree/base wall | tree/base CPU "
@@ -298,6 +309,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--json", type=Path, help="also write the results here (atomically)")
     p.add_argument("--threads", default="", help="MR_ISOLATION_THREADS for both sides (e.g. 1: "
                    "serial kernels, the steadiest CPU figures on a shared machine)")
+    p.add_argument("--bytecode", choices=("default", "env"), default="default",
+                   help="default: the children write and read .pyc files as Python does "
+                   "unless told otherwise (PYTHONDONTWRITEBYTECODE dropped; the warm-up writes "
+                   "them); env: keep this shell's setting")
     p.add_argument("--tree", type=Path, default=ROOT,
                    help="the folder to compare with the revision (default: this working tree)")
     a = p.parse_args(argv)
@@ -305,7 +320,7 @@ def main(argv: list[str] | None = None) -> None:
     bad = [f for f in figures if f not in FIGURES]
     if bad or a.repeats < 1:
         p.error(f"--only: unknown {bad}; valid: {list(FIGURES)}" if bad else "--repeats must be ≥ 1")
-    res = compare(a.rev, figures, a.repeats, a.cache, a.tree.resolve(), a.threads)
+    res = compare(a.rev, figures, a.repeats, a.cache, a.tree.resolve(), a.threads, a.bytecode)
     print(table(res))
     if a.json:
         from mr_isolation_env.atomic import write_text_atomic

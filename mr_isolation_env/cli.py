@@ -229,10 +229,13 @@ def _frozen_heap():
     the oldest generation walked the whole import heap: 6 % of the default ``evaluate``'s
     samples on the development VM (perf: ``gc_collect_main``, ``visit_decref``,
     ``visit_reachable``), 6.35 s → 5.5 s with one thread (issue #22). Objects created in
-    the block are collected as usual."""
+    the block are collected as usual.
+
+    There is no ``gc.collect()`` before the freeze (the pattern of the ``gc.freeze`` docs):
+    a full collection of that heap cost ~0.08 s of the default ``evaluate``'s ~2.4 s, to
+    free the little cyclic garbage the imports leave, which the unfreeze hands back."""
     import gc
 
-    gc.collect()
     gc.freeze()
     try:
         yield

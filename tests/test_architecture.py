@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mr_isolation_env", "baselines", "agents", "sweeps")
 
 #: wing -> the wings it may import (besides itself)
-UTIL = "util"  # top-level leaves: compiled, atomic, policy, errors (import nothing of the project)
+UTIL = "util"  # top-level leaves: compiled, atomic, disk_cache, matrix_exp, policy, errors (import only each other)
 #: the agents wings: the core (agents/*.py: spec, interface, history) and two subpackages
 AGENTS_CORE, AGENTS_SEARCH, AGENTS_SB3 = "agents", "agents.search", "agents.sb3"
 AGENTS_WINGS = (AGENTS_CORE, AGENTS_SEARCH, AGENTS_SB3)
@@ -50,7 +50,7 @@ ALLOWED: dict[str, set[str]] = {
     "cli": {"plant", "criteria", "sim", "envs", "evaluation", "ground_motions", "identification",
             "baselines", *AGENTS_WINGS, "sweeps", "package", UTIL, "cli"},
 }
-TOP_LEVEL = {"compiled": UTIL, "borrow": UTIL, "atomic": UTIL, "policy": UTIL, "errors": UTIL, "cli": "cli", "cli_train": "cli",
+TOP_LEVEL = {"compiled": UTIL, "borrow": UTIL, "atomic": UTIL, "disk_cache": UTIL, "matrix_exp": UTIL, "policy": UTIL, "errors": UTIL, "cli": "cli", "cli_train": "cli",
              "policy_names": "cli"}
 
 

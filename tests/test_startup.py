@@ -63,7 +63,11 @@ def test_first_reset_of_the_benchmark_does_not_simulate(tmp_path):
             "    for r in env.unwrapped._records:\n"
             "        env.reset(seed=0, options={'record': r, 'orientation': o})")
     assert loaded_after(code, tmp_path) == []
-    assert not (tmp_path / "cache").exists()  # nothing had to be written either
+    # no normaliser had to be written either; only the plant's and the observers' matrix
+    # exponentials, which a fresh machine computes once (mr_isolation_env/matrix_exp.py)
+    written = sorted(p.relative_to(tmp_path / "cache").parts[0]
+                     for p in (tmp_path / "cache").rglob("*") if p.is_file())
+    assert set(written) <= {"expm"}, written
 
 
 @pytest.mark.parametrize("value", ["off", "0"])

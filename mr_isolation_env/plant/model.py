@@ -222,7 +222,7 @@ def _replace(model: BuildingModel, **changes) -> BuildingModel:
 
 
 def _discretize(cont, h: float):
-    from scipy.linalg import expm
+    from ..matrix_exp import expm  # scipy.linalg.expm, cached per machine
 
     if not (np.isfinite(h) and h > 0):
         raise ValueError(f"time step must be positive, got {h}")

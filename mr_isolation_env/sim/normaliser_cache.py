@@ -37,7 +37,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from functools import lru_cache
@@ -47,14 +46,11 @@ from typing import Any
 import numpy as np
 
 from ..atomic import write_text_atomic
+from ..disk_cache import CACHE_ENV_VAR, OFF_VALUES, cache_root, host_cpu  # noqa: F401 - re-exported
 from ..criteria.indices import ResponsePeaks
 
 #: bump when the integration scheme or the peak reduction changes the numbers
 SCHEME = "1"
-#: the environment variable that relocates (a folder) or disables (``0``/``off``) the cache
-CACHE_ENV_VAR = "MR_ISOLATION_CACHE"
-#: values of :data:`CACHE_ENV_VAR` that disable the shipped table and the disk cache
-OFF_VALUES = frozenset({"0", "off", "false", "no", "none"})
 METHODS = ("history", "running")
 FIELDS = tuple(f.name for f in dataclasses.fields(ResponsePeaks))
 MEMORY_ENTRIES = 4096
@@ -73,14 +69,9 @@ _MEMORY: OrderedDict[str, ResponsePeaks] = OrderedDict()
 
 
 def cache_dir() -> Path | None:
-    """The on-disk cache folder, or None when :data:`CACHE_ENV_VAR` disables caching."""
-    value = os.environ.get(CACHE_ENV_VAR, "").strip()
-    if value.lower() in OFF_VALUES:
-        return None
-    if value:
-        return Path(value).expanduser()
-    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "mr-isolation-env"
+    """The on-disk cache folder, or None when :data:`CACHE_ENV_VAR` disables caching (and
+    with it the shipped table): :func:`mr_isolation_env.disk_cache.cache_root`."""
+    return cache_root()
 
 
 def enabled() -> bool:
@@ -132,19 +123,6 @@ def ground_digest(ground: np.ndarray) -> str:
     h = hashlib.sha256(b"ground:")
     _feed(h, np.ascontiguousarray(ground, dtype=np.float64))
     return h.hexdigest()
-
-
-def host_cpu() -> str:
-    """The CPU the compiled kernels are built for (LLVM's name and features): kernels
-    compiled with reassociation may round differently on another one."""
-    import platform
-
-    try:
-        from llvmlite import binding
-
-        return f"{binding.get_host_cpu_name()} {binding.get_host_cpu_features().flatten()}"
-    except Exception:  # noqa: BLE001 - an unknown CPU only makes the key coarser
-        return f"{platform.machine()} {platform.processor()}"
 
 
 @lru_cache(maxsize=1)
