@@ -13,12 +13,21 @@ only then calls ``scipy.linalg.expm`` and stores the result. The disk key is a S
 the matrix (shape and float64 bytes), the numpy and scipy versions and the CPU, so a hit
 is bit for bit what ``scipy.linalg.expm`` returns on this machine; an entry of the wrong
 shape or with a non-finite value is ignored and rewritten.
+
+A drawn plant (``randomise``: one per episode or per draw) has its own matrices, which no
+later process asks for again; the code that builds one runs inside ``on_disk(False)``, so
+its exponentials stay in memory. As a backstop the folder takes no new entry once it holds
+:data:`MAX_DISK_ENTRIES` files (~28 kB each).
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from functools import lru_cache
 from pathlib import Path
 
@@ -28,6 +37,10 @@ from .disk_cache import cache_root, host_cpu, read_arrays, write_arrays
 
 #: in-process entries kept (least recently used dropped first)
 MEMORY_ENTRIES = 32
+#: files the disk folder may hold before new entries are no longer written
+MAX_DISK_ENTRIES = 256
+
+_DISK: ContextVar[bool] = ContextVar("mr_isolation_expm_disk", default=True)
 
 _MEMORY: OrderedDict[str, np.ndarray] = OrderedDict()
 
@@ -45,13 +58,33 @@ def _digest(a: np.ndarray) -> str:
     return h.hexdigest()[:40]
 
 
+@contextmanager
+def on_disk(enabled: bool) -> Iterator[None]:
+    """Within the block, :func:`expm` reads and writes the disk cache only if ``enabled``
+    (and the cache is on): ``with on_disk(False):`` around a drawn plant's simulator."""
+    token = _DISK.set(bool(enabled) and _DISK.get())
+    try:
+        yield
+    finally:
+        _DISK.reset(token)
+
+
 def _path(key: str) -> Path | None:
-    root = cache_root()
+    root = cache_root() if _DISK.get() else None
     return None if root is None else root / "expm" / (key + ".npz")
 
 
+def _room(path: Path) -> bool:
+    try:
+        with os.scandir(path.parent) as it:
+            return sum(1 for e in it if e.name.endswith(".npz")) < MAX_DISK_ENTRIES
+    except OSError:  # no folder yet
+        return True
+
+
 def disk_path(a: np.ndarray) -> Path | None:
-    """The cache file of exp(``a``), or None when the cache is off."""
+    """The cache file of exp(``a``), or None when the cache is off (or :func:`on_disk` is
+    False here)."""
     return _path(_digest(np.ascontiguousarray(a, dtype=np.float64)))
 
 
@@ -72,7 +105,8 @@ def expm(a: np.ndarray) -> np.ndarray:
             from scipy.linalg import expm as scipy_expm
 
             hit = np.ascontiguousarray(scipy_expm(a))
-            write_arrays(path, {"expm": hit})
+            if path is not None and (path.is_file() or _room(path)):
+                write_arrays(path, {"expm": hit})
         hit.flags.writeable = False
         _MEMORY[key] = hit
         if len(_MEMORY) > MEMORY_ENTRIES:

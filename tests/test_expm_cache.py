@@ -119,3 +119,32 @@ def test_a_new_process_builds_the_simulator_and_the_observer_without_scipy(tmp_c
     again = AbsoluteVelocityObserver(control)
     for name in ("_PhiT", "_G0T", "_G1T"):
         assert getattr(first, name).tobytes() == getattr(again, name).tobytes()
+
+
+def test_drawn_plants_stay_in_memory(tmp_cache):
+    """``randomise`` draws a plant per episode: its matrices are not written to disk, only
+    the nominal plant's and the observers' (a training run would write one file a reset)."""
+    import gymnasium as gym
+
+    import mr_isolation_env  # noqa: F401 - registers the env
+
+    env = gym.make("MRBaseIsolation-v0", config={"randomise": "moderate"})
+    env.reset(seed=0)
+    nominal = set(_files(tmp_cache))
+    for s in range(1, 4):
+        env.reset(seed=s)
+        assert env.unwrapped.plant_draw is not None
+    assert set(_files(tmp_cache)) == nominal
+    with matrix_exp.on_disk(False):
+        assert matrix_exp.disk_path(np.eye(3)) is None
+        with matrix_exp.on_disk(True):  # cannot switch back on inside an off block
+            assert matrix_exp.disk_path(np.eye(3)) is None
+    assert matrix_exp.disk_path(np.eye(3)) is not None
+
+
+def test_a_full_folder_takes_no_new_entry(tmp_cache, monkeypatch):
+    monkeypatch.setattr(matrix_exp, "MAX_DISK_ENTRIES", 2)
+    for k in range(4):
+        matrix_exp.expm(np.eye(2) * 0.1 * (k + 1))
+    assert len(_files(tmp_cache)) == 2
+    assert abs(matrix_exp.expm(np.eye(2) * 0.4)[0, 0] - np.exp(0.4)) < 1e-14  # still computed

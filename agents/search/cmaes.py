@@ -48,6 +48,7 @@ from mr_isolation_env.atomic import write_text_atomic
 from mr_isolation_env.criteria.indices import J_NAMES, criteria
 from mr_isolation_env.evaluation.harness import _cases, make_env
 from mr_isolation_env.plant.observation import Sensors
+from mr_isolation_env.matrix_exp import on_disk
 from mr_isolation_env.plant.uncertainty import PlantDraw, draw, perturbed_building, resolve
 from mr_isolation_env.sim.actuators import Actuators
 from mr_isolation_env.sim.batch_runner import run_peaks_batch
@@ -157,9 +158,11 @@ class CaseSet:
             sensors = Sensors(sensors.layout, sensors.noise + plant.sensor_noise,
                               sensors.delay_steps + plant.measurement_delay)
             actuators = Actuators(M * n, plant.latency)
-            unc = dict(zip(idx, run_peaks_batch(building.uncontrolled(), grounds[:n], None)))
-        peaks = run_peaks_batch(building, grounds, policy, sensors=sensors,
-                                rng=self.env.np_random, actuators=actuators)
+            with on_disk(False):  # a drawn plant's matrices: memory only (matrix_exp.py)
+                unc = dict(zip(idx, run_peaks_batch(building.uncontrolled(), grounds[:n], None)))
+        with on_disk(plant is None):
+            peaks = run_peaks_batch(building, grounds, policy, sensors=sensors,
+                                    rng=self.env.np_random, actuators=actuators)
         J = np.empty((M, n, len(J_NAMES)))
         for m in range(M):
             for c, i in enumerate(idx):

@@ -59,6 +59,7 @@ from ..sim.single_lane import (
     step_index,
 )
 from ..errors import ActionError, ConfigError
+from ..matrix_exp import on_disk
 from . import termination
 from . import validation as V
 from ..sim.actuators import Actuators
@@ -273,7 +274,8 @@ class MRBaseIsolationEnv(gym.Env):
         self.plant_draw = d
         self.building = perturbed_building(self._plant0, d)
         try:
-            self.simulator = Simulator(self.building, 1, DT, cfg["n_sub"])
+            with on_disk(False):  # this draw's matrices: memory only (mr_isolation_env/matrix_exp.py)
+                self.simulator = Simulator(self.building, 1, DT, cfg["n_sub"])
         except ValueError as exc:  # e.g. a drawn plant whose isolation mode is over-damped
             raise ConfigError(f"randomise: the drawn plant {d.as_info()} cannot be simulated: {exc}",
                               "randomise") from None

@@ -31,6 +31,7 @@ from ..plant.faults import FaultScenario, get_scenario
 from ..plant.observation import DEFAULT_FIELDS, Sensors
 from ..plant.uncertainty import FACTORS, PlantDraw, draw, fixed_draw, perturbed_building, resolve
 from ..sim.actuators import Actuators
+from ..matrix_exp import on_disk
 from ..sim.batch_runner import run_peaks_batch, uncontrolled_running_peaks
 from ..policy import lane_kernel
 from ..sim.simulation import DT, N_SUB
@@ -179,13 +180,15 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
     n = len(grounds)
     rows: list[dict[str, Any]] = []
     for i, d in enumerate(plant_draws):
+        nominal = d is None and fixed is None
         for env, names, pols in built:
             plant, sensors, latency = _plant_of(env, fixed, d)
             # the normalisers as the harness finds them (memory, the shipped table, the disk
             # cache): the nominal rows equal `evaluate`'s bit for bit on any machine; a
             # perturbed plant has its own key and is not written to disk
-            unc = uncontrolled_running_peaks(plant, grounds, n_sub=n_sub,
-                                             disk=d is None and fixed is None, progress=progress)
+            with on_disk(nominal):  # a drawn plant's matrices: memory only (matrix_exp.py)
+                unc = uncontrolled_running_peaks(plant, grounds, n_sub=n_sub, disk=nominal,
+                                                 progress=progress)
             for p in pols:
                 if hasattr(p, "reset"):
                     try:
@@ -197,10 +200,12 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
             all_policies = _Lanes([lane_entry(p) for p in pols], n)
             L = n * len(names)
             # state fields (elapsed time, running J) are filled against this draw's normalisers
-            peaks = run_peaks_batch(plant, grounds * len(names), all_policies, sensors=sensors,
-                                    layout=env.observation_layout, normalisers=list(unc) * len(names),
-                                    n_sub=n_sub, rng=np.random.default_rng([seed, i]),
-                                    progress=progress, actuators=Actuators(L, latency, faults, DT))
+            with on_disk(nominal):
+                peaks = run_peaks_batch(plant, grounds * len(names), all_policies, sensors=sensors,
+                                        layout=env.observation_layout,
+                                        normalisers=list(unc) * len(names), n_sub=n_sub,
+                                        rng=np.random.default_rng([seed, i]), progress=progress,
+                                        actuators=Actuators(L, latency, faults, DT))
             for j, name in enumerate(names):
                 for (rec, o), pk, u in zip(cases, peaks[j * n:(j + 1) * n], unc):
                     rows.append({"draw": i, "record": rec.name, "orientation": o, "policy": name,

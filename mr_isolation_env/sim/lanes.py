@@ -17,6 +17,7 @@ import numpy as np
 from ..plant.faults import FaultScenario
 from ..plant.model import N_DEVICES, BuildingModel
 from ..plant.responses import N_OUTPUTS
+from ..matrix_exp import on_disk
 from ..plant.uncertainty import PlantDraw, draw, perturbed_building
 from .actuators import Actuators
 from .simulation import DT, N_SUB, Simulator
@@ -48,7 +49,8 @@ class PlantLanes:
             d = draw(self.widths, rng)
             b = perturbed_building(self.plant, d)
             self.draws[lane], self.buildings[lane] = d, b
-            self.sims[lane] = Simulator(b, 1, self.dt, self.n_sub, parallel=False)
+            with on_disk(False):  # this draw's matrices: memory only (mr_isolation_env/matrix_exp.py)
+                self.sims[lane] = Simulator(b, 1, self.dt, self.n_sub, parallel=False)
             self.acts[lane] = Actuators(1, d.latency, self.scenario, self.dt)
         return self.buildings[lane]
 
