@@ -158,9 +158,9 @@ class CaseSet:
             sensors = Sensors(sensors.layout, sensors.noise + plant.sensor_noise,
                               sensors.delay_steps + plant.measurement_delay)
             actuators = Actuators(M * n, plant.latency)
-            with on_disk(False):  # a drawn plant's matrices: memory only (matrix_exp.py)
+        with on_disk(plant is None):  # a drawn plant's matrices stay in memory (matrix_exp.py)
+            if plant is not None:
                 unc = dict(zip(idx, run_peaks_batch(building.uncontrolled(), grounds[:n], None)))
-        with on_disk(plant is None):
             peaks = run_peaks_batch(building, grounds, policy, sensors=sensors,
                                     rng=self.env.np_random, actuators=actuators)
         J = np.empty((M, n, len(J_NAMES)))

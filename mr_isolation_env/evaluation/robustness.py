@@ -181,36 +181,35 @@ def evaluate_robustness(policies: Mapping[str, Callable[[Any], Any]], *,
     rows: list[dict[str, Any]] = []
     for i, d in enumerate(plant_draws):
         nominal = d is None and fixed is None
-        for env, names, pols in built:
-            plant, sensors, latency = _plant_of(env, fixed, d)
-            # the normalisers as the harness finds them (memory, the shipped table, the disk
-            # cache): the nominal rows equal `evaluate`'s bit for bit on any machine; a
-            # perturbed plant has its own key and is not written to disk
-            with on_disk(nominal):  # a drawn plant's matrices: memory only (matrix_exp.py)
+        with on_disk(nominal):  # a drawn plant's matrices stay in memory (matrix_exp.py)
+            for env, names, pols in built:
+                plant, sensors, latency = _plant_of(env, fixed, d)
+                # the normalisers as the harness finds them (memory, the shipped table, the disk
+                # cache): the nominal rows equal `evaluate`'s bit for bit on any machine; a
+                # perturbed plant has its own key and is not written to disk
                 unc = uncontrolled_running_peaks(plant, grounds, n_sub=n_sub, disk=nominal,
                                                  progress=progress)
-            for p in pols:
-                if hasattr(p, "reset"):
-                    try:
-                        p.reset(n)
-                    except TypeError:
-                        p.reset()
-            # side by side, policy-major; where every one is a compiled twin of a controller
-            # with a whole-record loop, the sensors, latency and controllers run compiled
-            all_policies = _Lanes([lane_entry(p) for p in pols], n)
-            L = n * len(names)
-            # state fields (elapsed time, running J) are filled against this draw's normalisers
-            with on_disk(nominal):
+                for p in pols:
+                    if hasattr(p, "reset"):
+                        try:
+                            p.reset(n)
+                        except TypeError:
+                            p.reset()
+                # side by side, policy-major; where every one is a compiled twin of a controller
+                # with a whole-record loop, the sensors, latency and controllers run compiled
+                all_policies = _Lanes([lane_entry(p) for p in pols], n)
+                L = n * len(names)
+                # state fields (elapsed time, running J) are filled against this draw's normalisers
                 peaks = run_peaks_batch(plant, grounds * len(names), all_policies, sensors=sensors,
                                         layout=env.observation_layout,
                                         normalisers=list(unc) * len(names), n_sub=n_sub,
                                         rng=np.random.default_rng([seed, i]), progress=progress,
                                         actuators=Actuators(L, latency, faults, DT))
-            for j, name in enumerate(names):
-                for (rec, o), pk, u in zip(cases, peaks[j * n:(j + 1) * n], unc):
-                    rows.append({"draw": i, "record": rec.name, "orientation": o, "policy": name,
-                                 "stand_in": bool(rec.stand_in), **criteria(pk, u),
-                                 **absolute_peaks(pk), "label": rec.label})
+                for j, name in enumerate(names):
+                    for (rec, o), pk, u in zip(cases, peaks[j * n:(j + 1) * n], unc):
+                        rows.append({"draw": i, "record": rec.name, "orientation": o, "policy": name,
+                                     "stand_in": bool(rec.stand_in), **criteria(pk, u),
+                                     **absolute_peaks(pk), "label": rec.label})
     order = {p: k for k, p in enumerate(policies)}
     df = pd.DataFrame(rows, columns=list(ROW_COLUMNS))
     df = df.iloc[np.argsort(df["policy"].map(order).to_numpy(), kind="stable")].reset_index(drop=True)
