@@ -25,7 +25,10 @@ cache, the OS file cache). Figures (medians over the rounds):
 * ``training-base``: PPO training over a base controller (``bench_training.py``'s second
   line: residual over hierarchical with the LQG features, action repeat 4),
   :data:`TRAIN_STEPS` agent steps, env-steps/s of the whole training (wall; CPU: env
-  steps per process CPU second);
+  steps per process CPU second); at this length the first calls (numba's cache loads in
+  the first reset, PyTorch's first passes) are about half the time;
+* ``training-base-long``: the same at :data:`TRAIN_STEPS_LONG` agent steps,
+  bench_training.py's default length (the figure issue #28 quotes);
 * ``import``: ``import mr_isolation_env`` in a fresh interpreter, s;
 * ``first-reset``: ``gym.make`` + the first ``reset`` after the import, s.
 
@@ -146,9 +149,11 @@ w2, c2 = clocks()
 print(json.dumps([300 * 256 / (w2 - w), 300 * 256 / (c2 - c)]))
 """
 
-#: agent steps of the training figure (x 4 control steps each: action_repeat 4)
+#: agent steps of the short training figure (x 4 control steps each: action_repeat 4)
 TRAIN_STEPS = 8192
-TRAINING_BASE = CLOCKS + f"""
+#: agent steps of the long one: bench_training.py's default, the issue's figure
+TRAIN_STEPS_LONG = 200_000
+TRAINING_BASE = CLOCKS + """
 import os, tempfile
 from agents.spec import AgentSpec
 # the side's own layout: agents/train.py before issue #27's wings, agents/sb3/train.py after
@@ -162,11 +167,13 @@ spec = AgentSpec(algorithm="ppo", val_suite=None, action="residual", base="hiera
                  features=("lqg",), action_repeat=4)
 with tempfile.TemporaryDirectory() as out:
     w, c = clocks()
-    res = train(spec, {TRAIN_STEPS}, out=out, seed=0, tensorboard=False)
+    res = train(spec, STEPS, out=out, seed=0, tensorboard=False)
     w2, c2 = clocks()
 env_steps = res.env_steps_per_s * res.wall_s
 print(json.dumps([res.env_steps_per_s, env_steps / (c2 - c)]))
 """
+TRAINING_BASE_SHORT = TRAINING_BASE.replace("STEPS", str(TRAIN_STEPS))
+TRAINING_BASE_LONG = TRAINING_BASE.replace("STEPS", str(TRAIN_STEPS_LONG))
 
 CLOCK_NAMES = ("wall", "cpu")
 #: name -> (how: a snippet printing [wall, cpu], or CLI arguments timed whole (wall, and
@@ -179,7 +186,8 @@ FIGURES = {
     "evaluate-random": (["evaluate", "--policies", "hierarchical,clipped-optimal", "--randomise",
                          "moderate", "--draws", "3", "--seed", "0"], "s", False),
     "vector-hier": (VECTOR_HIER, "env-steps/s", True),
-    "training-base": (TRAINING_BASE, "env-steps/s", True),
+    "training-base": (TRAINING_BASE_SHORT, "env-steps/s", True),
+    "training-base-long": (TRAINING_BASE_LONG, "env-steps/s", True),
     "import": (IMPORT, "s", False),
     "first-reset": (FIRST_RESET, "s", False),
 }

@@ -1,0 +1,168 @@
+"""Train, select and ship the SB3 agents of issue #27 item 7: three seeds per family.
+
+    python benchmarks/ship_sb3_agents.py [--families sac-scratch sac-over-cmaes-classical]
+        [--seeds 0 1 2] [--workers 2] [--runs runs/shipped-sb3] [--scale 1.0] [--no-ship]
+
+A family is one arm of ``benchmarks/scale_study.py`` (the issue's setting: observation
+``base_disp,base_vel,force,ground_acc,elapsed_time`` with a frame stack of 4, hold 10,
+reward J3 + J4 + J5, nominal plant, plain critic) with one algorithm, budget and
+validation interval (:data:`FAMILIES`):
+
+* ``sac-scratch``: SAC on the voltage action, no base controller (``sac.yml``);
+* ``sac-over-cmaes-classical``: SAC on the residual over ``agent:cmaes-classical``
+  (neutral action a = 0 is the law), ``sac.yml``.
+
+Each seed trains on ``out-of-sample-train`` with validation on ``out-of-sample-val`` from
+step 0; its best validation point is its model. The family's agent is the seed with the
+best validation score. Nothing is trained or selected on the benchmark's records: the
+benchmark's 14 cases are evaluated once per selected model, after the selection, and
+recorded in the shipped JSON (``benchmark_mean``, ``benchmark_cases``) so that a test can
+check the package reproduces them. Ships ``agent:NAME`` (the best seed) and
+``agent:NAME-sK`` for every seed into ``agents/shipped`` (:func:`agents.sb3.shipping.ship_run`),
+and prints (``--report``: also writes) a markdown report for docs/agents.md: validation
+start and selected score per seed, the benchmark means over seeds and cases with two-level
+bootstrap intervals beside the controls, and the paired differences against hierarchical,
+clipped-optimal and ``agent:cmaes-classical``. Training is resumable: a seed whose run
+folder says ``done`` for the same budget is not trained again.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+#: name -> arm of scale_study.py, algorithm, decisions per seed, decisions between validations
+FAMILIES: dict[str, dict[str, Any]] = {
+    "sac-scratch": {"arm": "scratch", "algo": "sac", "decisions": 1_200_000, "val_every": 50_000},
+    "sac-over-cmaes-classical": {"arm": "over-cmaes-classical", "algo": "sac",
+                                 "decisions": 300_000, "val_every": 25_000},
+}
+SHOWN = ("J3", "J4", "J5")
+#: the controls of the report: the classical controllers and the best law
+CONTROLS = ("hierarchical", "clipped-optimal", "agent:cmaes-classical")
+
+
+def _train(job: dict[str, Any]) -> str:
+    os.environ.setdefault("MR_ISOLATION_THREADS", "1")
+    from agents.sb3.train import train
+    from scale_study import _is_done, spec_of
+
+    out = Path(job["out"])
+    if not _is_done(out, job["decisions"]):
+        spec = spec_of(job["arm"], "nominal", False, job["algo"], 10)
+        train(spec, job["decisions"], out=out, seed=job["seed"], eval_freq=job["val_every"],
+              tensorboard=False, validate_at_start=True, command=job["command"])
+    return str(out)
+
+
+def _benchmark(runs: dict[str, list[Path]], seeds: list[int]):
+    """One batched evaluation of every seed's selected model and the controls on the
+    benchmark's 14 cases (after the selection); returns the table and the seed labels."""
+    from mr_isolation_env.evaluation.harness import evaluate
+    from mr_isolation_env.policy_names import policy_factory
+
+    labels = {name: [f"{name}-s{s}" for s in seeds] for name in runs}
+    factories = {lab: policy_factory(f"sb3:{run}") for name, rs in runs.items()
+                 for lab, run in zip(labels[name], rs)}
+    factories.update({c: policy_factory(c) for c in CONTROLS})
+    return evaluate(factories), labels
+
+
+def _ship(name: str, runs: list[Path], seeds: list[int], labels: list[str], df, family: dict[str, Any],
+          command: str) -> None:
+    """Ship every seed (``agent:NAME-sK``) and the family's best by validation (``agent:NAME``)."""
+    from agents.sb3.loading import shipped_dir
+    from agents.sb3.shipping import ship_run
+    from mr_isolation_env.atomic import write_text_atomic
+    from mr_isolation_env.criteria.indices import J_NAMES
+
+    metas = [json.loads((r / "agent.json").read_text()) for r in runs]
+    scores = [m["best"]["score"] for m in metas]
+    best = min(range(len(runs)), key=lambda i: scores[i])
+    for i, (run, seed, meta, label) in enumerate(zip(runs, seeds, metas, labels)):
+        rows = df[df.policy == label]
+        cases = [{"record": r.record, "orientation": r.orientation,
+                  **{j: round(float(getattr(r, j)), 6) for j in J_NAMES}} for r in rows.itertuples()]
+        mean = {j: round(float(rows[j].mean()), 6) for j in J_NAMES}
+        at = meta["best"]["timesteps"]
+        note = (f"issue #27 item 7: {family['algo'].upper()} {name}, seed {seed} of {seeds}, "
+                f"{meta['timesteps']:,} decisions; selected at {at:,} decisions by validation "
+                f"(out-of-sample-val, J3+J4+J5 = {scores[i]:.4f}; 0 = the untrained start)")
+        ship_run(run, label, note,
+                 extra={"benchmark_mean": mean, "benchmark_cases": cases, "family_command": command})
+    entry = json.loads((shipped_dir() / f"{labels[best]}.json").read_text())
+    entry["note"] = (f"the best of seeds {seeds} by validation score (out-of-sample-val): seed "
+                     f"{seeds[best]}; " + entry["note"])
+    write_text_atomic(shipped_dir() / f"{name}.json", json.dumps(entry, indent=1, default=str))
+
+
+def report(runs: dict[str, list[Path]], seeds: list[int], labels: dict[str, list[str]], df) -> str:
+    """Markdown: validation per seed, benchmark means [95 %] and paired differences."""
+    from mr_isolation_env.evaluation.comparison import paired_comparison, seed_summary, summary_markdown
+
+    lines = ["| agent | seed | validation start | selected (at decisions) |", "|---|---:|---:|---:|"]
+    for name, rs in runs.items():
+        for seed, run in zip(seeds, rs):
+            m = json.loads((run / "agent.json").read_text())
+            lines.append(f"| {name} | {seed} | {m['learning_curve'][0]['score']:.3f} | "
+                         f"{m['best']['score']:.3f} ({m['best']['timesteps']:,}) |")
+    lines += ["", "Benchmark, 14 cases, mean over seeds and cases [95 % bootstrap]:", "",
+              summary_markdown(seed_summary(df, labels), df, CONTROLS).rstrip(), "",
+              "Paired differences agent − controller, mean [95 % bootstrap], cases lower:", "",
+              "| agent | controller | " + " | ".join(SHOWN) + " |", "|---|---|" + "---:|" * len(SHOWN)]
+    pc = paired_comparison(df, labels, CONTROLS)
+    for (agent, ctrl), g in pc.groupby(["agent", "controller"], sort=False):
+        g = g.set_index("J")
+        lines.append(f"| {agent} | {ctrl} | " + " | ".join(
+            f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
+            f"{int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}" for j in SHOWN) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "shipped-sb3")
+    ap.add_argument("--scale", type=float, default=1.0, help="budget factor (smoke tests)")
+    ap.add_argument("--no-ship", action="store_true", help="train only")
+    ap.add_argument("--report", type=Path, help="also write the markdown report here")
+    a = ap.parse_args(argv)
+    if a.workers < 1 or not a.scale > 0 or len(set(a.seeds)) != len(a.seeds):
+        ap.error("--workers ≥ 1, --scale > 0 and distinct --seeds")
+    command = "python benchmarks/ship_sb3_agents.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    jobs, runs = [], {}
+    for name in a.families:
+        f = FAMILIES[name]
+        decisions = max(1, int(f["decisions"] * a.scale))
+        runs[name] = [a.runs / name / f"s{s}" for s in a.seeds]
+        jobs += [{**f, "decisions": decisions, "val_every": max(1, int(f["val_every"] * a.scale)),
+                  "seed": s, "out": str(r), "command": command} for s, r in zip(a.seeds, runs[name])]
+    with ProcessPoolExecutor(max_workers=a.workers) as pool:
+        for out in pool.map(_train, jobs):
+            print(f"trained {out}", file=sys.stderr, flush=True)
+    if a.no_ship:
+        return 0
+    df, labels = _benchmark(runs, a.seeds)
+    for name in a.families:
+        _ship(name, runs[name], a.seeds, labels[name], df, FAMILIES[name], command)
+    text = report(runs, a.seeds, labels, df)
+    if a.report is not None:
+        from mr_isolation_env.atomic import write_text_atomic
+
+        write_text_atomic(a.report, text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
