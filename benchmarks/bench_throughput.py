@@ -67,10 +67,12 @@ CHANGES = {
                   "learning_starts": 10_000},
     "td3-new": {"n_envs": 128, "train_freq": 1, "gradient_steps": 1, "batch_size": 1024,
                 "learning_starts": 10_000},
+    "td3-utd16": {"n_envs": 64, "train_freq": 1, "gradient_steps": 4, "batch_size": 256,
+                  "learning_starts": 10_000},
 }
 #: decisions between validations per arm (~6–10 points in a 420 s run on this machine)
 EVAL_FREQ = {"sac-old": 25_000, "sac-new": 100_000, "sac-utd16": 50_000, "td3-old": 25_000,
-             "td3-new": 100_000, "ppo-old": 100_000, "ppo-new": 200_000}
+             "td3-new": 100_000, "td3-utd16": 50_000, "ppo-old": 100_000, "ppo-new": 200_000}
 ARMS = tuple(EVAL_FREQ)
 
 
@@ -127,6 +129,9 @@ def run_arm(arm: str, runs: Path, time_limit: float) -> dict[str, Any]:
 
 
 def plot(runs: Path, figures: Path, arms: list[str]) -> None:
+    """The figure, JSON and CSV of ``arms``: each arm's ``<runs>/<arm>/timing.json``, or, for
+    an arm with no run folder here, its record in the existing ``throughput_curves.json``
+    (so that the figure can grow by one arm without rerunning the others)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -134,8 +139,10 @@ def plot(runs: Path, figures: Path, arms: list[str]) -> None:
 
     from mr_isolation_env.atomic import write_atomic_with, write_text_atomic
 
-    found = [json.loads((runs / a / "timing.json").read_text()) for a in arms
-             if (runs / a / "timing.json").is_file()]
+    kept_path = figures / "throughput_curves.json"
+    kept = {t["arm"]: t for t in json.loads(kept_path.read_text())} if kept_path.is_file() else {}
+    found = [json.loads((runs / a / "timing.json").read_text()) if (runs / a / "timing.json").is_file()
+             else kept[a] for a in arms if (runs / a / "timing.json").is_file() or a in kept]
     algos = sorted({t["algorithm"] for t in found}, key=["sac", "td3", "ppo"].index)
     fig, axes = plt.subplots(len(algos), 2, figsize=(11, 3.4 * len(algos)), squeeze=False)
     for row, algo in zip(axes, algos):
