@@ -51,3 +51,31 @@ def test_agent_td3_blend_reproduces_its_recorded_cases():
     for row in df.itertuples():
         c = want[(row.record, row.orientation)]
         np.testing.assert_allclose([getattr(row, j) for j in J_NAMES], [c[j] for j in J_NAMES], atol=2e-6)
+
+
+@pytest.mark.parametrize("name,action", [("sac-scratch", "voltage"), ("sac-over-cmaes-classical", "residual")])
+def test_shipped_sac_families_hold_three_seeds_selected_by_validation(name, action):
+    """Issue #27 item 7: each SB3 family ships seeds 0-2 (``agent:NAME-sK``) and its best by
+    validation (``agent:NAME``); each was trained and selected without the benchmark's records,
+    holds its validation curve from step 0, and reproduces its recorded cases on Erzinkan."""
+    entry = json.loads((shipped_dir() / f"{name}.json").read_text())
+    seeds = [json.loads((shipped_dir() / f"{name}-s{s}.json").read_text()) for s in (0, 1, 2)]
+    assert [e["provenance"]["seed"] for e in seeds] == [0, 1, 2]
+    assert all(e["run"] == f"{name}-s{s}" for s, e in zip((0, 1, 2), seeds))
+    best = min(seeds, key=lambda e: e["validation"]["score"])
+    assert entry["run"] == best["run"]
+    for e in seeds:
+        meta = json.loads((shipped_dir() / e["run"] / "agent.json").read_text())
+        spec = meta["spec"]
+        assert spec["algorithm"].lower() == "sac" and spec["action"] == action
+        assert "benchmark" not in spec["suites"] and spec["val_suite"] == "out-of-sample-val"
+        curve = meta["learning_curve"]
+        assert curve[0]["timesteps"] == 0
+        assert e["validation"]["score"] == pytest.approx(min(c["score"] for c in curve), abs=1e-12)
+        assert len(e["benchmark_cases"]) == 14
+    df = evaluate({name: policy_factory(f"agent:{name}")}, records=["Erzinkan"])
+    want = {(c["record"], c["orientation"]): c for c in entry["benchmark_cases"]}
+    assert len(df) == 2
+    for row in df.itertuples():
+        c = want[(row.record, row.orientation)]
+        np.testing.assert_allclose([getattr(row, j) for j in J_NAMES], [c[j] for j in J_NAMES], atol=2e-6)
