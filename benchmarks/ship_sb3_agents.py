@@ -20,9 +20,11 @@ recorded in the shipped JSON (``benchmark_mean``, ``benchmark_cases``) so that a
 check the package reproduces them. Ships ``agent:NAME`` (the best seed) and
 ``agent:NAME-sK`` for every seed into ``agents/shipped`` (:func:`agents.sb3.shipping.ship_run`),
 and prints (``--report``: also writes) a markdown report for docs/agents.md: validation
-start and selected score per seed, the benchmark means over seeds and cases with two-level
-bootstrap intervals beside the controls, and the paired differences against hierarchical,
-clipped-optimal and ``agent:cmaes-classical``. Training is resumable: a seed whose run
+start and selected score per seed, the controls' validation scores, the benchmark means over
+seeds and cases with two-level bootstrap intervals beside the controls, and the paired
+differences against hierarchical, clipped-optimal, ``agent:cmaes-classical`` and the best
+constant action of the family's form (the grid of ``scale_study.py``, chosen on
+``out-of-sample-val``; cached in ``RUNS/NAME/controls.json``). Training is resumable: a seed whose run
 folder says ``done`` for the same budget is not trained again.
 """
 from __future__ import annotations
@@ -63,16 +65,17 @@ def _train(job: dict[str, Any]) -> str:
     return str(out)
 
 
-def _benchmark(runs: dict[str, list[Path]], seeds: list[int]):
-    """One batched evaluation of every seed's selected model and the controls on the
-    benchmark's 14 cases (after the selection); returns the table and the seed labels."""
+def _benchmark(runs: dict[str, list[Path]], seeds: list[int], constants: list[str]):
+    """One batched evaluation of every seed's selected model, the controls and the families'
+    best constant actions on the benchmark's 14 cases (after the selection); returns the table
+    and the seed labels."""
     from mr_isolation_env.evaluation.harness import evaluate
     from mr_isolation_env.policy_names import policy_factory
 
     labels = {name: [f"{name}-s{s}" for s in seeds] for name in runs}
     factories = {lab: policy_factory(f"sb3:{run}") for name, rs in runs.items()
                  for lab, run in zip(labels[name], rs)}
-    factories.update({c: policy_factory(c) for c in CONTROLS})
+    factories.update({c: policy_factory(c) for c in (*CONTROLS, *constants)})
     return evaluate(factories), labels
 
 
@@ -104,8 +107,10 @@ def _ship(name: str, runs: list[Path], seeds: list[int], labels: list[str], df, 
     write_text_atomic(shipped_dir() / f"{name}.json", json.dumps(entry, indent=1, default=str))
 
 
-def report(runs: dict[str, list[Path]], seeds: list[int], labels: dict[str, list[str]], df) -> str:
-    """Markdown: validation per seed, benchmark means [95 %] and paired differences."""
+def report(runs: dict[str, list[Path]], seeds: list[int], labels: dict[str, list[str]], df,
+           controls: dict[str, dict[str, Any]]) -> str:
+    """Markdown: validation per seed and of the controls, benchmark means [95 %] and paired
+    differences; ``controls`` maps a family to its ``scale_study.validation_controls``."""
     from mr_isolation_env.evaluation.comparison import paired_comparison, seed_summary, summary_markdown
 
     lines = ["| agent | seed | validation start | selected (at decisions) |", "|---|---:|---:|---:|"]
@@ -114,16 +119,23 @@ def report(runs: dict[str, list[Path]], seeds: list[int], labels: dict[str, list
             m = json.loads((run / "agent.json").read_text())
             lines.append(f"| {name} | {seed} | {m['learning_curve'][0]['score']:.3f} | "
                          f"{m['best']['score']:.3f} ({m['best']['timesteps']:,}) |")
+    lines.append("")
+    for name, v in controls.items():
+        b = v["best_constant"]
+        lines.append(f"* {name}: best constant `{b['name']}` s = {b['score']:.3f}; " + "; ".join(
+            f"{c} s = {x['score']:.3f}" for c, x in v["controls"].items()))
+    consts = [v["best_constant"]["name"] for v in controls.values()]
     lines += ["", "Benchmark, 14 cases, mean over seeds and cases [95 % bootstrap]:", "",
-              summary_markdown(seed_summary(df, labels), df, CONTROLS).rstrip(), "",
+              summary_markdown(seed_summary(df, labels), df, (*CONTROLS, *dict.fromkeys(consts))).rstrip(), "",
               "Paired differences agent − controller, mean [95 % bootstrap], cases lower:", "",
               "| agent | controller | " + " | ".join(SHOWN) + " |", "|---|---|" + "---:|" * len(SHOWN)]
-    pc = paired_comparison(df, labels, CONTROLS)
-    for (agent, ctrl), g in pc.groupby(["agent", "controller"], sort=False):
-        g = g.set_index("J")
-        lines.append(f"| {agent} | {ctrl} | " + " | ".join(
-            f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
-            f"{int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}" for j in SHOWN) + " |")
+    for name in runs:
+        pc = paired_comparison(df, {name: labels[name]}, (*CONTROLS, controls[name]["best_constant"]["name"]))
+        for (agent, ctrl), g in pc.groupby(["agent", "controller"], sort=False):
+            g = g.set_index("J")
+            lines.append(f"| {agent} | {ctrl} | " + " | ".join(
+                f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
+                f"{int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}" for j in SHOWN) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -152,10 +164,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"trained {out}", file=sys.stderr, flush=True)
     if a.no_ship:
         return 0
-    df, labels = _benchmark(runs, a.seeds)
+    from scale_study import validation_controls
+
+    controls = {name: validation_controls(a.runs / name / "controls.json", FAMILIES[name]["arm"])
+                for name in a.families}
+    df, labels = _benchmark(runs, a.seeds, sorted({v["best_constant"]["name"] for v in controls.values()}))
     for name in a.families:
         _ship(name, runs[name], a.seeds, labels[name], df, FAMILIES[name], command)
-    text = report(runs, a.seeds, labels, df)
+    text = report(runs, a.seeds, labels, df, controls)
     if a.report is not None:
         from mr_isolation_env.atomic import write_text_atomic
 
