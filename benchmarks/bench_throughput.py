@@ -58,7 +58,7 @@ OLD = {
 #: the throughput configs: what changes against OLD. ``new``: the most decisions per second
 #: (SAC/TD3 one gradient step of 1 024 per 128 decisions); ``utd16``: SAC's old update-to-data
 #: ratio (4 gradient steps of 256 per 64 decisions = 1/16) on 64 lanes — the shipped sac.yml
-#: since 2026-12-24 (``sac-old`` is sac_small.yml)
+#: since 2026-12-24 and td3.yml since 2026-12-25 (``sac-old`` is sac_small.yml, ``td3-old`` td3_small.yml)
 CHANGES = {
     "ppo-new": {"n_envs": 64, "n_steps": 64, "batch_size": 4096, "n_epochs": 3},
     "sac-new": {"n_envs": 128, "train_freq": 1, "gradient_steps": 1, "batch_size": 1024,

@@ -23,8 +23,8 @@ public PPO study on MR-damped buildings.
 Every agent observes ``base_disp, base_vel, force, ground_acc, elapsed_time`` with a frame
 stack of 4 (the issue's settings) and is rewarded by the negative increment of J3 + J4 + J5
 (docs/env.md); hyper-parameters are ``agents/hyperparams/<algo>.yml`` (SAC's became 64 lanes
-on 2026-12-24; the full-scale SAC runs of 2026-12-21 ran the former one, now
-``sac_small.yml``; each run's agent.json records the hyper-parameters it ran). Training is on
+on 2026-12-24, TD3's on 2026-12-25; the full-scale SAC runs of 2026-12-21 ran the former one,
+now ``sac_small.yml``; each run's agent.json records the hyper-parameters it ran). Training is on
 ``out-of-sample-train``, validation on ``out-of-sample-val`` at step 0 (the agent's start) and
 ``--val-points`` times more, selection by the validation score s = J3 + J4 + J5, and the 14
 benchmark cases are tested once, never trained or selected on.
