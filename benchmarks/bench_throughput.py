@@ -141,8 +141,9 @@ def plot(runs: Path, figures: Path, arms: list[str]) -> None:
 
     kept_path = figures / "throughput_curves.json"
     kept = {t["arm"]: t for t in json.loads(kept_path.read_text())} if kept_path.is_file() else {}
-    found = [json.loads((runs / a / "timing.json").read_text()) if (runs / a / "timing.json").is_file()
-             else kept[a] for a in arms if (runs / a / "timing.json").is_file() or a in kept]
+    local = {a: runs / a / "timing.json" for a in arms}
+    found = [json.loads(local[a].read_text()) if local[a].is_file() else kept[a]
+             for a in arms if local[a].is_file() or a in kept]
     algos = sorted({t["algorithm"] for t in found}, key=["sac", "td3", "ppo"].index)
     fig, axes = plt.subplots(len(algos), 2, figsize=(11, 3.4 * len(algos)), squeeze=False)
     for row, algo in zip(axes, algos):

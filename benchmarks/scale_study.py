@@ -235,6 +235,30 @@ def figure(path: Path, curves: dict[str, list[list[dict]]], controls: dict[str, 
     write_atomic_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
 
 
+def control_lines(controls: dict[str, dict[str, Any]]) -> list[str]:
+    """One markdown bullet per arm: its best constant and the controls' validation scores
+    (``controls``: arm -> :func:`validation_controls`)."""
+    out = []
+    for arm, v in controls.items():
+        b = v["best_constant"]
+        out.append(f"* {arm}: best constant `{b['name']}` s = {b['score']:.3f}; " + "; ".join(
+            f"{n} s = {c['score']:.3f}" for n, c in v["controls"].items()))
+    return out
+
+
+def paired_rows(pc) -> list[str]:
+    """Markdown rows ``| agent | controller | J3 | J4 | J5 |`` of a
+    :func:`~mr_isolation_env.evaluation.comparison.paired_comparison` table: mean difference
+    [95 % interval] and cases where the agent is lower."""
+    rows = []
+    for (agent, ctrl), g in pc.groupby(["agent", "controller"], sort=False):
+        g = g.set_index("J")
+        rows.append(f"| {agent} | {ctrl} | " + " | ".join(
+            f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
+            f"{int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}" for j in SHOWN) + " |")
+    return rows
+
+
 def report(groups: dict[str, list[Path]], curves, controls, bench, moderate, command: str,
            figure_path: Path) -> str:
     """The markdown report (module docstring), every verdict computed from the tables."""
@@ -260,10 +284,7 @@ def report(groups: dict[str, list[Path]], curves, controls, bench, moderate, com
             lines.append(f"| {g} | {i} | {c[-1]['decisions']:,} | {c[0]['score']:.3f} | "
                          f"{sel['score']:.3f} ({sel['decisions']:,}) | {m.get('wall_s', 0) / 3600:.2f} |")
     lines += [""]
-    for arm, v in controls.items():
-        b = v["best_constant"]
-        lines.append(f"* {arm}: best constant `{b['name']}` s = {b['score']:.3f}; " + "; ".join(
-            f"{n} s = {c['score']:.3f}" for n, c in v["controls"].items()))
+    lines += control_lines(controls)
     if bench is None:
         return "\n".join(lines) + "\n"
     consts = sorted({v["best_constant"]["name"] for v in controls.values()})
@@ -274,11 +295,7 @@ def report(groups: dict[str, list[Path]], curves, controls, bench, moderate, com
               "Paired differences agent − controller, mean over cases [95 % bootstrap] and cases lower:", "",
               "| group | controller | " + " | ".join(SHOWN) + " |", "|---|---|" + "---:|" * len(SHOWN)]
     pc = paired_comparison(bench, labels, [*CLASSICAL, BEST_LAW])
-    for (agent, ctrl), g in pc.groupby(["agent", "controller"], sort=False):
-        g = g.set_index("J")
-        lines.append(f"| {agent} | {ctrl} | " + " | ".join(
-            f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
-            f"{int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}" for j in SHOWN) + " |")
+    lines += paired_rows(pc)
     lines += ["", "## Targets (computed from the tables)", ""]
     mean_of = {p: bench[bench.policy == p][list(SHOWN)].mean() for p in ctrls}
     for g, members in labels.items():

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -41,28 +40,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-#: name -> arm of scale_study.py, algorithm, decisions per seed, decisions between validations
+#: name -> arm of scale_study.py, algorithm, decisions per seed, validations after step 0
+#: (every 50 k decisions from scratch, every 25 k over the law)
 FAMILIES: dict[str, dict[str, Any]] = {
-    "sac-scratch": {"arm": "scratch", "algo": "sac", "decisions": 1_200_000, "val_every": 50_000},
+    "sac-scratch": {"arm": "scratch", "algo": "sac", "decisions": 1_200_000, "val_points": 24},
     "sac-over-cmaes-classical": {"arm": "over-cmaes-classical", "algo": "sac",
-                                 "decisions": 300_000, "val_every": 25_000},
+                                 "decisions": 300_000, "val_points": 12},
 }
 SHOWN = ("J3", "J4", "J5")
 #: the controls of the report: the classical controllers and the best law
 CONTROLS = ("hierarchical", "clipped-optimal", "agent:cmaes-classical")
-
-
-def _train(job: dict[str, Any]) -> str:
-    os.environ.setdefault("MR_ISOLATION_THREADS", "1")
-    from agents.sb3.train import train
-    from scale_study import _is_done, spec_of
-
-    out = Path(job["out"])
-    if not _is_done(out, job["decisions"]):
-        spec = spec_of(job["arm"], "nominal", False, job["algo"], 10)
-        train(spec, job["decisions"], out=out, seed=job["seed"], eval_freq=job["val_every"],
-              tensorboard=False, validate_at_start=True, command=job["command"])
-    return str(out)
 
 
 def _benchmark(runs: dict[str, list[Path]], seeds: list[int], constants: list[str]):
@@ -112,6 +99,7 @@ def report(runs: dict[str, list[Path]], seeds: list[int], labels: dict[str, list
     """Markdown: validation per seed and of the controls, benchmark means [95 %] and paired
     differences; ``controls`` maps a family to its ``scale_study.validation_controls``."""
     from mr_isolation_env.evaluation.comparison import paired_comparison, seed_summary, summary_markdown
+    from scale_study import control_lines, paired_rows
 
     lines = ["| agent | seed | validation start | selected (at decisions) |", "|---|---:|---:|---:|"]
     for name, rs in runs.items():
@@ -119,23 +107,15 @@ def report(runs: dict[str, list[Path]], seeds: list[int], labels: dict[str, list
             m = json.loads((run / "agent.json").read_text())
             lines.append(f"| {name} | {seed} | {m['learning_curve'][0]['score']:.3f} | "
                          f"{m['best']['score']:.3f} ({m['best']['timesteps']:,}) |")
-    lines.append("")
-    for name, v in controls.items():
-        b = v["best_constant"]
-        lines.append(f"* {name}: best constant `{b['name']}` s = {b['score']:.3f}; " + "; ".join(
-            f"{c} s = {x['score']:.3f}" for c, x in v["controls"].items()))
+    lines += ["", *control_lines(controls)]
     consts = [v["best_constant"]["name"] for v in controls.values()]
     lines += ["", "Benchmark, 14 cases, mean over seeds and cases [95 % bootstrap]:", "",
               summary_markdown(seed_summary(df, labels), df, (*CONTROLS, *dict.fromkeys(consts))).rstrip(), "",
               "Paired differences agent − controller, mean [95 % bootstrap], cases lower:", "",
               "| agent | controller | " + " | ".join(SHOWN) + " |", "|---|---|" + "---:|" * len(SHOWN)]
     for name in runs:
-        pc = paired_comparison(df, {name: labels[name]}, (*CONTROLS, controls[name]["best_constant"]["name"]))
-        for (agent, ctrl), g in pc.groupby(["agent", "controller"], sort=False):
-            g = g.set_index("J")
-            lines.append(f"| {agent} | {ctrl} | " + " | ".join(
-                f"{g.loc[j, 'mean_diff']:+.3f} [{g.loc[j, 'low']:+.3f}, {g.loc[j, 'high']:+.3f}] "
-                f"{int(g.loc[j, 'wins'])}/{int(g.loc[j, 'cases'])}" for j in SHOWN) + " |")
+        lines += paired_rows(paired_comparison(df, {name: labels[name]},
+                                               (*CONTROLS, controls[name]["best_constant"]["name"])))
     return "\n".join(lines) + "\n"
 
 
@@ -157,11 +137,14 @@ def main(argv: list[str] | None = None) -> int:
         f = FAMILIES[name]
         decisions = max(1, int(f["decisions"] * a.scale))
         runs[name] = [a.runs / name / f"s{s}" for s in a.seeds]
-        jobs += [{**f, "decisions": decisions, "val_every": max(1, int(f["val_every"] * a.scale)),
+        jobs += [{"arm": f["arm"], "plant": "nominal", "critic": False, "algo": f["algo"], "hold": 10,
+                  "decisions": decisions, "val_points": f["val_points"], "time_limit": None,
                   "seed": s, "out": str(r), "command": command} for s, r in zip(a.seeds, runs[name])]
+    from scale_study import _train_one
+
     with ProcessPoolExecutor(max_workers=a.workers) as pool:
-        for out in pool.map(_train, jobs):
-            print(f"trained {out}", file=sys.stderr, flush=True)
+        for t in pool.map(_train_one, jobs):
+            print(json.dumps(t), file=sys.stderr, flush=True)
     if a.no_ship:
         return 0
     from scale_study import validation_controls
