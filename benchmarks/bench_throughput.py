@@ -142,8 +142,12 @@ def plot(runs: Path, figures: Path, arms: list[str]) -> None:
     kept_path = figures / "throughput_curves.json"
     kept = {t["arm"]: t for t in json.loads(kept_path.read_text())} if kept_path.is_file() else {}
     local = {a: runs / a / "timing.json" for a in arms}
+    missing = [a for a in arms if not local[a].is_file() and a not in kept]
+    if missing:
+        raise SystemExit(f"bench_throughput plot: no run of arm(s) {', '.join(missing)}: neither "
+                         f"{runs}/<arm>/timing.json nor a record in {kept_path}; run them first")
     found = [json.loads(local[a].read_text()) if local[a].is_file() else kept[a]
-             for a in arms if local[a].is_file() or a in kept]
+             for a in arms]
     algos = sorted({t["algorithm"] for t in found}, key=["sac", "td3", "ppo"].index)
     fig, axes = plt.subplots(len(algos), 2, figsize=(11, 3.4 * len(algos)), squeeze=False)
     for row, algo in zip(axes, algos):
