@@ -58,12 +58,16 @@ OLD = {
 #: the throughput configs: what changes against OLD. ``new``: the most decisions per second
 #: (SAC/TD3 one gradient step of 1 024 per 128 decisions); ``utd16``: SAC's old update-to-data
 #: ratio (4 gradient steps of 256 per 64 decisions = 1/16) on 64 lanes — the shipped sac.yml
-#: since 2026-12-24 and td3.yml since 2026-12-25 (``sac-old`` is sac_small.yml, ``td3-old`` td3_small.yml)
+#: since 2026-12-24 and td3.yml since 2026-12-25 (``sac-old`` is sac_small.yml, ``td3-old`` td3_small.yml);
+#: ``utd32``: half the gradient steps, twice the batch (2 of 512 per 64 decisions: the same samples
+#: drawn per decision, half the updates)
 CHANGES = {
     "ppo-new": {"n_envs": 64, "n_steps": 64, "batch_size": 4096, "n_epochs": 3},
     "sac-new": {"n_envs": 128, "train_freq": 1, "gradient_steps": 1, "batch_size": 1024,
                 "learning_starts": 10_000},
     "sac-utd16": {"n_envs": 64, "train_freq": 1, "gradient_steps": 4, "batch_size": 256,
+                  "learning_starts": 10_000},
+    "sac-utd32": {"n_envs": 64, "train_freq": 1, "gradient_steps": 2, "batch_size": 512,
                   "learning_starts": 10_000},
     "td3-new": {"n_envs": 128, "train_freq": 1, "gradient_steps": 1, "batch_size": 1024,
                 "learning_starts": 10_000},
@@ -71,7 +75,7 @@ CHANGES = {
                   "learning_starts": 10_000},
 }
 #: decisions between validations per arm (~6–10 points in a 420 s run on this machine)
-EVAL_FREQ = {"sac-old": 25_000, "sac-new": 100_000, "sac-utd16": 50_000, "td3-old": 25_000,
+EVAL_FREQ = {"sac-old": 25_000, "sac-new": 100_000, "sac-utd16": 50_000, "sac-utd32": 50_000, "td3-old": 25_000,
              "td3-new": 100_000, "td3-utd16": 50_000, "ppo-old": 100_000, "ppo-new": 200_000}
 ARMS = tuple(EVAL_FREQ)
 

@@ -17,6 +17,9 @@ public PPO study on MR-damped buildings.
 * ``--critic``: ``off``, ``on`` (``AgentSpec.privileged_critic``: the critic also sees the
   plant's true state and draw, the running peaks and RMS and the elapsed fraction; the actor
   measurements only) or ``both`` (the ablation).
+* ``--neutral-penalty β …`` (TD3 only): the actor's loss drawn towards the neutral action
+  with weight β (TD3+BC's form, :mod:`agents.sb3.neutral_penalty`); β = 0 (default) is plain
+  TD3, and each β > 0 is an arm whose folders end in ``-penβ``.
 * ``--algos`` × ``--seeds``; ``--decisions`` per algorithm (default 4 M PPO, 2 M SAC/TD3,
   times ``--scale``); ``--hold`` control steps per decision (default 10: 0.05 s).
 
@@ -82,7 +85,9 @@ def spec_of(arm: str, plant: str, critic: bool, algo: str, hold: int):
 
 def run_dir(runs: Path, job: dict[str, Any]) -> Path:
     critic = "critic" if job["critic"] else "plain"
-    return runs / f"{job['arm']}-{job['plant']}-{critic}-hold{job['hold']}" / f"{job['algo']}-s{job['seed']}"
+    pen = f"-pen{job['penalty']:g}" if job.get("penalty") else ""
+    return (runs / f"{job['arm']}-{job['plant']}-{critic}-hold{job['hold']}{pen}"
+            / f"{job['algo']}-s{job['seed']}")
 
 
 def _is_done(out: Path, decisions: int) -> bool:
@@ -101,8 +106,13 @@ def _train_one(job: dict[str, Any]) -> dict[str, Any]:
     if _is_done(out, job["decisions"]):
         return {"out": str(out), "skipped": True}
     spec = spec_of(job["arm"], job["plant"], job["critic"], job["algo"], job["hold"])
+    hp = None
+    if job.get("penalty"):  # the algorithm's YAML with TD3's neutral_penalty (agents.sb3.neutral_penalty)
+        from agents.sb3.zoo import load_hyperparams
+
+        hp = {**load_hyperparams(job["algo"]), "neutral_penalty": job["penalty"]}
     t0 = time.perf_counter()
-    res = train(spec, job["decisions"], out=out, seed=job["seed"],
+    res = train(spec, job["decisions"], out=out, seed=job["seed"], hyperparams=hp,
                 eval_freq=max(1, job["decisions"] // job["val_points"]), tensorboard=False,
                 command=job["command"], validate_at_start=True, time_limit_s=job["time_limit"])
     return {"out": str(out), "wall_s": round(time.perf_counter() - t0, 1),
@@ -351,17 +361,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "learning_study_scale.png")
     ap.add_argument("--report", type=Path, default=ROOT / "docs" / "learning_study_scale.md")
     ap.add_argument("--no-benchmark", action="store_true", help="stop after validation")
+    ap.add_argument("--neutral-penalty", type=float, nargs="+", default=[0.0],
+                    help="TD3's penalty towards the neutral action β, one arm per value "
+                         "(agents.sb3.neutral_penalty; 0: none); the run folders of β > 0 get "
+                         "a '-penβ' suffix")
     a = ap.parse_args(argv)
     if a.scale <= 0 or a.val_points < 1 or a.workers < 1 or any(h < 1 for h in a.hold):
         ap.error("--scale must be > 0, --val-points, --workers and --hold ≥ 1")
+    from agents.sb3.neutral_penalty import check_neutral_penalty
+
+    try:
+        for algo, beta in itertools.product(a.algos, a.neutral_penalty):
+            check_neutral_penalty(beta, algo)
+    except ValueError as e:
+        ap.error(f"--neutral-penalty: {e}")
     command = "python benchmarks/scale_study.py " + " ".join(sys.argv[1:] if argv is None else argv)
     runs = a.runs_dir / a.tag
     critics = {"off": [False], "on": [True], "both": [False, True]}[a.critic]
     jobs = [{"arm": arm, "plant": plant, "critic": critic, "algo": algo, "seed": s, "hold": h,
              "decisions": int(DECISIONS[algo] * a.scale), "val_points": a.val_points,
-             "time_limit": a.time_limit, "command": command}
-            for arm, plant, critic, h, algo, s in itertools.product(
-                a.arms, a.plants, critics, a.hold, a.algos, a.seeds)]
+             "time_limit": a.time_limit, "command": command, "penalty": beta}
+            for arm, plant, critic, h, algo, s, beta in itertools.product(
+                a.arms, a.plants, critics, a.hold, a.algos, a.seeds, a.neutral_penalty)]
     for j in jobs:
         j["out"] = str(run_dir(runs, j))
     with ProcessPoolExecutor(max_workers=a.workers) as pool:

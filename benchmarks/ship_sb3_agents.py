@@ -1,16 +1,21 @@
 """Train, select and ship the SB3 agents of issue #27 item 7: three seeds per family.
 
-    python benchmarks/ship_sb3_agents.py [--families sac-scratch sac-over-cmaes-classical]
+    python benchmarks/ship_sb3_agents.py [--families sac-scratch sac-over-cmaes-classical
+        td3-over-cmaes-classical]
         [--seeds 0 1 2] [--workers 2] [--runs runs/shipped-sb3] [--scale 1.0] [--no-ship]
 
 A family is one arm of ``benchmarks/scale_study.py`` (the issue's setting: observation
 ``base_disp,base_vel,force,ground_acc,elapsed_time`` with a frame stack of 4, hold 10,
-reward J3 + J4 + J5, nominal plant, plain critic) with one algorithm, budget and
-validation interval (:data:`FAMILIES`):
+reward J3 + J4 + J5, nominal plant, plain critic unless the family says otherwise) with one
+algorithm, budget and validation interval (:data:`FAMILIES`):
 
 * ``sac-scratch``: SAC on the voltage action, no base controller (``sac.yml``);
 * ``sac-over-cmaes-classical``: SAC on the residual over ``agent:cmaes-classical``
-  (neutral action a = 0 is the law), ``sac.yml``.
+  (neutral action a = 0 is the law), ``sac.yml``;
+* ``td3-over-cmaes-classical``: TD3 on the same residual, ``td3.yml`` with the privileged
+  critic and the penalty towards the neutral action β = 0.4 (TD3+BC's default;
+  :mod:`agents.sb3.neutral_penalty`), 1 M decisions — the arm of
+  ``scale_study.py --tag over-td3`` that validated best (docs/learning_study.md).
 
 Each seed trains on ``out-of-sample-train`` with validation on ``out-of-sample-val`` from
 step 0; its best validation point is its model. The family's agent is the seed with the
@@ -46,6 +51,9 @@ FAMILIES: dict[str, dict[str, Any]] = {
     "sac-scratch": {"arm": "scratch", "algo": "sac", "decisions": 1_200_000, "val_points": 24},
     "sac-over-cmaes-classical": {"arm": "over-cmaes-classical", "algo": "sac",
                                  "decisions": 300_000, "val_points": 12},
+    "td3-over-cmaes-classical": {"arm": "over-cmaes-classical", "algo": "td3",
+                                 "decisions": 1_000_000, "val_points": 20, "critic": True,
+                                 "penalty": 0.4},
 }
 SHOWN = ("J3", "J4", "J5")
 #: the controls of the report: the classical controllers and the best law
@@ -137,9 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         f = FAMILIES[name]
         decisions = max(1, int(f["decisions"] * a.scale))
         runs[name] = [a.runs / name / f"s{s}" for s in a.seeds]
-        jobs += [{"arm": f["arm"], "plant": "nominal", "critic": False, "algo": f["algo"], "hold": 10,
-                  "decisions": decisions, "val_points": f["val_points"], "time_limit": None,
-                  "seed": s, "out": str(r), "command": command} for s, r in zip(a.seeds, runs[name])]
+        jobs += [{"arm": f["arm"], "plant": "nominal", "critic": f.get("critic", False),
+                  "algo": f["algo"], "hold": 10, "decisions": decisions,
+                  "val_points": f["val_points"], "time_limit": None, "seed": s, "out": str(r),
+                  "command": command, "penalty": f.get("penalty", 0.0)}
+                 for s, r in zip(a.seeds, runs[name])]
     from scale_study import _train_one
 
     with ProcessPoolExecutor(max_workers=a.workers) as pool:

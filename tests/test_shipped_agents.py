@@ -53,11 +53,16 @@ def test_agent_td3_blend_reproduces_its_recorded_cases():
         np.testing.assert_allclose([getattr(row, j) for j in J_NAMES], [c[j] for j in J_NAMES], atol=2e-6)
 
 
-@pytest.mark.parametrize("name,action", [("sac-scratch", "voltage"), ("sac-over-cmaes-classical", "residual")])
-def test_shipped_sac_families_hold_three_seeds_selected_by_validation(name, action):
+@pytest.mark.parametrize("name,algo,action,critic,penalty", [
+    ("sac-scratch", "sac", "voltage", False, None),
+    ("sac-over-cmaes-classical", "sac", "residual", False, None),
+    ("td3-over-cmaes-classical", "td3", "residual", True, 0.4)])
+def test_shipped_sb3_families_hold_three_seeds_selected_by_validation(name, algo, action, critic,
+                                                                      penalty):
     """Issue #27 item 7: each SB3 family ships seeds 0-2 (``agent:NAME-sK``) and its best by
     validation (``agent:NAME``); each was trained and selected without the benchmark's records,
-    holds its validation curve from step 0, and reproduces its recorded cases on Erzinkan."""
+    holds its validation curve from step 0, and reproduces its recorded cases on Erzinkan
+    (the TD3 family through its privileged critic's actor, trained with the neutral penalty)."""
     entry = json.loads((shipped_dir() / f"{name}.json").read_text())
     seeds = [json.loads((shipped_dir() / f"{name}-s{s}.json").read_text()) for s in (0, 1, 2)]
     assert [e["provenance"]["seed"] for e in seeds] == [0, 1, 2]
@@ -67,7 +72,9 @@ def test_shipped_sac_families_hold_three_seeds_selected_by_validation(name, acti
     for e in seeds:
         meta = json.loads((shipped_dir() / e["run"] / "agent.json").read_text())
         spec = meta["spec"]
-        assert spec["algorithm"].lower() == "sac" and spec["action"] == action
+        assert spec["algorithm"].lower() == algo and spec["action"] == action
+        assert bool(spec.get("privileged_critic")) is critic
+        assert meta["hyperparams"].get("neutral_penalty") == penalty
         assert "benchmark" not in spec["suites"] and spec["val_suite"] == "out-of-sample-val"
         curve = meta["learning_curve"]
         assert curve[0]["timesteps"] == 0

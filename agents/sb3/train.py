@@ -59,6 +59,7 @@ from mr_isolation_env.criteria.indices import J_NAMES
 
 from ..spec import AgentSpec
 from .safe_files import normalizer_from_state, normalizer_path, normalizer_state, save_normalizer
+from .neutral_penalty import apply_neutral_penalty, check_neutral_penalty
 from .neutral_start import start_at_neutral
 from .zoo import algorithm_class, kwargs_expression, load_hyperparams, split_hyperparams
 
@@ -292,6 +293,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     run, kwargs = split_hyperparams(hp, n_actions=spec.action_size)
     if run.get("privileged_critic") and not spec.privileged_critic:  # the YAML key (agents.sb3.zoo)
         spec = dataclasses.replace(spec, privileged_critic=True)
+    penalty = check_neutral_penalty(run.get("neutral_penalty", 0.0), spec.algorithm)
     total = int(timesteps if timesteps is not None else float(run.get("n_timesteps", 1e6)))
     if total < 1:
         raise ValueError(f"timesteps must be ≥ 1, got {total}")
@@ -335,6 +337,7 @@ def train(spec: AgentSpec, timesteps: int | None = None, *, out: str | Path = "r
     model = cls(policy, env, seed=seed, device=device, verbose=verbose,
                 tensorboard_log=tb, **kwargs)
     neutral = start_at_neutral(model, spec.action)  # over a base law: start at the law
+    apply_neutral_penalty(model, penalty)  # TD3's actor loss drawn towards a = 0 (β = 0: none)
     curve: list[dict[str, Any]] = []
     best: dict[str, Any] = {}
     timing = {"validation_s": 0.0}

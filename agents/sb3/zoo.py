@@ -7,7 +7,8 @@ VecNormalize arguments), ``policy_kwargs`` (an expression string such as
 and ``nn.<Module>`` / ``th.optim.<Optimizer>`` names only, never ``eval``),
 ``noise_type``/``noise_std`` (action noise of off-policy algorithms), and the algorithm's
 own arguments. ``privileged_critic: true`` (ours) trains with the privileged critic of :mod:`agents.sb3.privileged`
-(as ``AgentSpec.privileged_critic``). ``env_wrapper``/``env_kwargs``/``frame_stack`` are RL Zoo's (``rl_zoo3
+(as ``AgentSpec.privileged_critic``); ``neutral_penalty: β`` (ours, TD3/DDPG) draws the actor's loss
+towards the neutral action a = 0 (:mod:`agents.sb3.neutral_penalty`). ``env_wrapper``/``env_kwargs``/``frame_stack`` are RL Zoo's (``rl_zoo3
 train`` applies them to single ``gym.make`` envs); ``mr-isolation train`` takes the env
 side from its :class:`~agents.spec.AgentSpec` instead.
 """
@@ -32,7 +33,7 @@ ALGORITHM_CLASSES = {
 #: keys that describe the run or the env, not the algorithm's constructor
 RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs",
             "frame_stack", "noise_type", "noise_std", "callback", "vec_env_wrapper",
-            "privileged_critic")
+            "privileged_critic", "neutral_penalty")
 
 
 def algorithm_class(algorithm: str):
