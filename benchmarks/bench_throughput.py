@@ -75,8 +75,9 @@ CHANGES = {
                   "learning_starts": 10_000},
 }
 #: decisions between validations per arm (~6–10 points in a 420 s run on this machine)
-EVAL_FREQ = {"sac-old": 25_000, "sac-new": 100_000, "sac-utd16": 50_000, "sac-utd32": 50_000, "td3-old": 25_000,
-             "td3-new": 100_000, "td3-utd16": 50_000, "ppo-old": 100_000, "ppo-new": 200_000}
+EVAL_FREQ = {"sac-old": 25_000, "sac-new": 100_000, "sac-utd16": 50_000, "sac-utd32": 50_000,
+             "td3-old": 25_000, "td3-new": 100_000, "td3-utd16": 50_000, "ppo-old": 100_000,
+             "ppo-new": 200_000}
 ARMS = tuple(EVAL_FREQ)
 
 
@@ -132,10 +133,11 @@ def run_arm(arm: str, runs: Path, time_limit: float) -> dict[str, Any]:
     return timing
 
 
-def plot(runs: Path, figures: Path, arms: list[str]) -> None:
+def plot(runs: Path, figures: Path, arms: list[str] | None = None) -> None:
     """The figure, JSON and CSV of ``arms``: each arm's ``<runs>/<arm>/timing.json``, or, for
     an arm with no run folder here, its record in the existing ``throughput_curves.json``
-    (so that the figure can grow by one arm without rerunning the others)."""
+    (so that the figure can grow by one arm without rerunning the others). ``None``: every
+    arm that has one or the other; an arm asked for that has neither is an error naming it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -145,6 +147,11 @@ def plot(runs: Path, figures: Path, arms: list[str]) -> None:
 
     kept_path = figures / "throughput_curves.json"
     kept = {t["arm"]: t for t in json.loads(kept_path.read_text())} if kept_path.is_file() else {}
+    if arms is None:
+        arms = [a for a in ARMS if (runs / a / "timing.json").is_file() or a in kept]
+        if not arms:
+            raise SystemExit(f"bench_throughput plot: nothing to plot: no {runs}/<arm>/timing.json "
+                             f"and no {kept_path}; run an arm first")
     local = {a: runs / a / "timing.json" for a in arms}
     missing = [a for a in arms if not local[a].is_file() and a not in kept]
     if missing:
@@ -189,7 +196,8 @@ def plot(runs: Path, figures: Path, arms: list[str]) -> None:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("what", choices=("run", "plot"))
-    ap.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS)
+    ap.add_argument("--arms", nargs="+", choices=ARMS,
+                    help="default: every arm (run), every arm with a run or a record (plot)")
     ap.add_argument("--time-limit", type=float, default=420.0, help="seconds of wall time per arm")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "throughput")
     ap.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
@@ -197,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     os.environ.setdefault("MR_ISOLATION_THREADS", "1")
     if a.what == "run":
-        for arm in a.arms:
+        for arm in a.arms or ARMS:
             if (a.runs / arm / "timing.json").is_file() and not a.redo:
                 print(f"{arm}: done already ({a.runs / arm})")
                 continue

@@ -83,6 +83,16 @@ def spec_of(arm: str, plant: str, critic: bool, algo: str, hold: int):
                      env_extra=dict(PLANTS[plant]), **fields)
 
 
+def job_of(arm: str, plant: str, critic: bool, algo: str, seed: int, hold: int, decisions: int,
+           val_points: int, command: str, out: Path | None = None, time_limit: float | None = None,
+           penalty: float = 0.0) -> dict[str, Any]:
+    """One training job for :func:`_train_one` (picklable; ``out``: its run folder, set later
+    by :func:`run_dir` where None)."""
+    return {"arm": arm, "plant": plant, "critic": critic, "algo": algo, "seed": seed, "hold": hold,
+            "decisions": decisions, "val_points": val_points, "time_limit": time_limit,
+            "command": command, "penalty": penalty, "out": None if out is None else str(out)}
+
+
 def run_dir(runs: Path, job: dict[str, Any]) -> Path:
     critic = "critic" if job["critic"] else "plain"
     pen = f"-pen{job['penalty']:g}" if job.get("penalty") else ""
@@ -378,9 +388,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "python benchmarks/scale_study.py " + " ".join(sys.argv[1:] if argv is None else argv)
     runs = a.runs_dir / a.tag
     critics = {"off": [False], "on": [True], "both": [False, True]}[a.critic]
-    jobs = [{"arm": arm, "plant": plant, "critic": critic, "algo": algo, "seed": s, "hold": h,
-             "decisions": int(DECISIONS[algo] * a.scale), "val_points": a.val_points,
-             "time_limit": a.time_limit, "command": command, "penalty": beta}
+    jobs = [job_of(arm, plant, critic, algo, s, h, int(DECISIONS[algo] * a.scale), a.val_points,
+                   command, time_limit=a.time_limit, penalty=beta)
             for arm, plant, critic, h, algo, s, beta in itertools.product(
                 a.arms, a.plants, critics, a.hold, a.algos, a.seeds, a.neutral_penalty)]
     for j in jobs:

@@ -140,18 +140,16 @@ def main(argv: list[str] | None = None) -> int:
     if a.workers < 1 or not a.scale > 0 or len(set(a.seeds)) != len(a.seeds):
         ap.error("--workers ≥ 1, --scale > 0 and distinct --seeds")
     command = "python benchmarks/ship_sb3_agents.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    from scale_study import _train_one, job_of
+
     jobs, runs = [], {}
     for name in a.families:
         f = FAMILIES[name]
         decisions = max(1, int(f["decisions"] * a.scale))
         runs[name] = [a.runs / name / f"s{s}" for s in a.seeds]
-        jobs += [{"arm": f["arm"], "plant": "nominal", "critic": f.get("critic", False),
-                  "algo": f["algo"], "hold": 10, "decisions": decisions,
-                  "val_points": f["val_points"], "time_limit": None, "seed": s, "out": str(r),
-                  "command": command, "penalty": f.get("penalty", 0.0)}
+        jobs += [job_of(f["arm"], "nominal", f.get("critic", False), f["algo"], s, 10, decisions,
+                        f["val_points"], command, out=r, penalty=f.get("penalty", 0.0))
                  for s, r in zip(a.seeds, runs[name])]
-    from scale_study import _train_one
-
     with ProcessPoolExecutor(max_workers=a.workers) as pool:
         for t in pool.map(_train_one, jobs):
             print(json.dumps(t), file=sys.stderr, flush=True)
